@@ -1,0 +1,100 @@
+"""The ``t2r`` command line: thin wrappers that parse arguments and call the library."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Callable, List, Optional
+
+from t2r_plugin import __version__
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+def _add_synth(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser('synth', help='write a synthetic Talk2Radar-layout dataset')
+    p.add_argument('--out', required=True, help='output dataset root')
+    p.add_argument('--frames', type=int, default=200, help='number of frames')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--sensor', default='radar_5frames',
+                   choices=['radar', 'radar_3_scans', 'radar_5frames', 'radar_5_scans'])
+
+    def run(args: argparse.Namespace) -> int:
+        from t2r_plugin.datasets.synthetic import generate_dataset
+        summary = generate_dataset(args.out, num_frames=args.frames, seed=args.seed,
+                                   sensor=args.sensor)
+        print(json.dumps(summary, indent=2))
+        return 0
+
+    p.set_defaults(func=run)
+
+
+def _add_create_data(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser('create-data', help='convert a Talk2Radar/VoD folder to mmdet3d info files')
+    p.add_argument('--root', required=True, help='dataset root (Talk2Radar/VoD layout)')
+    p.add_argument('--sensor', default='radar_5frames',
+                   choices=['radar', 'radar_3_scans', 'radar_5frames', 'radar_5_scans', 'lidar'])
+    p.add_argument('--out', required=True, help='folder for talk2radar_infos_{split}.pkl')
+    p.add_argument('--manifest', default=None,
+                   help='JSONL manifest with several prompts per frame (default: ROOT/prompts.jsonl '
+                        'if present, else the one-prompt-per-frame release layout)')
+
+    def run(args: argparse.Namespace) -> int:
+        from t2r_plugin.datasets.converter import create_info_files
+        written = create_info_files(args.root, sensor=args.sensor, out_dir=args.out,
+                                    manifest=args.manifest)
+        for split, path in written.items():
+            print(f'{split}: {path}')
+        return 0
+
+    p.set_defaults(func=run)
+
+
+def _add_eval(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser('eval', help='VoD-exact AP/AOS of KITTI label folders')
+    p.add_argument('--gt-labels', required=True, help='folder of ground-truth label_2 files')
+    p.add_argument('--pred-labels', required=True, help='folder of predicted label files')
+    p.add_argument('--json', default=None, help='write every figure to this JSON file')
+
+    def run(args: argparse.Namespace) -> int:
+        from t2r_plugin.evaluation.vod_eval import evaluate_label_folders, format_table
+        results = evaluate_label_folders(args.gt_labels, args.pred_labels)
+        print(format_table(results))
+        if args.json:
+            with open(args.json, 'w') as f:
+                json.dump(results, f, indent=2)
+        return 0
+
+    p.set_defaults(func=run)
+
+
+SUBCOMMANDS = [_add_synth, _add_create_data, _add_eval]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='t2r', description='Talk2Radar tools for MMDetection3D (t2r-plugin).')
+    parser.add_argument('--version', action='version', version=f't2r-plugin {__version__}')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    for add in SUBCOMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, 'func', None):
+        parser.print_help()
+        return 0
+    from t2r_plugin.compat import StackError
+    from t2r_plugin.datasets.errors import Talk2RadarDataError
+    try:
+        return args.func(args)
+    except (StackError, Talk2RadarDataError, FileNotFoundError) as err:
+        print(f't2r {args.command}: error: {err}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

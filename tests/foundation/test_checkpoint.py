@@ -1,0 +1,131 @@
+"""mmengine checkpoints load and resume under torch's ``weights_only=True``; foreign globals do not."""
+import os
+import pickle
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import torch
+from mmengine.model import BaseModel
+from mmengine.runner import Runner
+from mmengine.runner.checkpoint import load_checkpoint
+from torch.utils.data import Dataset
+
+import t2r_plugin  # noqa: F401  (allowlists mmengine's checkpoint globals)
+
+
+class TinyRegressor(BaseModel):
+    """y = Wx + b trained with MSE; small enough for a few CPU iterations."""
+
+    def __init__(self):
+        super().__init__()
+        self.linear = torch.nn.Linear(4, 1)
+
+    def forward(self, inputs, targets=None, mode='tensor'):
+        pred = self.linear(torch.stack(inputs) if isinstance(inputs, list) else inputs)
+        if mode == 'loss':
+            tgt = torch.stack(targets) if isinstance(targets, list) else targets
+            return dict(loss=torch.nn.functional.mse_loss(pred, tgt))
+        return pred
+
+
+class LinearData(Dataset):
+    def __init__(self, n=32):
+        g = torch.Generator().manual_seed(0)
+        self.x = torch.randn(n, 4, generator=g)
+        self.y = self.x.sum(1, keepdim=True)
+
+    def __len__(self):
+        return len(self.x)
+
+    def __getitem__(self, i):
+        return dict(inputs=self.x[i], targets=self.y[i])
+
+
+def make_runner(work_dir: Path, max_iters: int, resume: bool = False, load_from=None) -> Runner:
+    return Runner(
+        model=TinyRegressor(),
+        work_dir=str(work_dir),
+        train_dataloader=dict(dataset=LinearData(), batch_size=4,
+                              sampler=dict(type='DefaultSampler', shuffle=True),
+                              collate_fn=dict(type='default_collate')),
+        optim_wrapper=dict(optimizer=dict(type='AdamW', lr=1e-2)),
+        param_scheduler=dict(type='CosineAnnealingLR', T_max=max_iters, by_epoch=False),
+        train_cfg=dict(by_epoch=False, max_iters=max_iters),
+        default_hooks=dict(checkpoint=dict(type='CheckpointHook', interval=3, by_epoch=False),
+                           logger=dict(type='LoggerHook', interval=1)),
+        randomness=dict(seed=0),
+        resume=resume, load_from=load_from,
+        default_scope='mmengine')
+
+
+def test_runner_checkpoint_resumes_with_weights_only(tmp_path):
+    first = make_runner(tmp_path, max_iters=3)
+    first.train()
+    ckpt = tmp_path / 'iter_3.pth'
+    assert ckpt.is_file()
+
+    # torch's safe loader accepts exactly what mmengine wrote.
+    state = torch.load(ckpt, map_location='cpu', weights_only=True)
+    assert state['meta']['iter'] == 3
+    assert 'message_hub' in state and 'optimizer' in state
+
+    second = make_runner(tmp_path, max_iters=6, resume=True, load_from=str(ckpt))
+    second.train()
+    assert second.iter == 6
+    # the resumed run started at the saved iteration: the scheduler kept counting from 3
+    assert second.message_hub.get_info('iter') == 5  # index of the last iteration run
+    resumed = torch.load(tmp_path / 'iter_6.pth', map_location='cpu', weights_only=True)
+    assert resumed['meta']['iter'] == 6
+    assert not (tmp_path / 'iter_6.pth').samefile(ckpt)
+
+
+def test_mmengine_checkpoint_needs_the_allowlist(tmp_path):
+    """Without the plugin's allowlist the same checkpoint is refused (the fix is real)."""
+    runner = make_runner(tmp_path, max_iters=3)
+    runner.train()
+    script = textwrap.dedent(f"""
+        import pickle, torch
+        try:
+            torch.load({str(tmp_path / 'iter_3.pth')!r}, map_location='cpu', weights_only=True)
+        except pickle.UnpicklingError as err:
+            print('REFUSED', str(err).splitlines()[0])
+        else:
+            print('LOADED')
+    """)
+    out = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                         check=True).stdout
+    assert 'REFUSED' in out
+
+
+class Foreign:
+    """A class that is not on any allowlist; unpickling it would run arbitrary code."""
+
+    def __reduce__(self):
+        return (os.system, ('echo pwned',))
+
+
+def test_checkpoint_with_foreign_callable_is_refused(tmp_path):
+    bad = tmp_path / 'bad.pth'
+    torch.save(dict(state_dict=dict(w=torch.zeros(1)), meta=dict(hook=Foreign())), bad)
+    with pytest.raises(pickle.UnpicklingError):
+        torch.load(bad, map_location='cpu', weights_only=True)
+    with pytest.raises(pickle.UnpicklingError):
+        load_checkpoint(TinyRegressor(), str(bad), map_location='cpu')
+
+
+class SneakyAttribute:
+    """Pickles as ``getattr(HistoryBuffer, '__init__')``: the allowed getattr name, wrong use."""
+
+    def __reduce__(self):
+        from mmengine.logging import HistoryBuffer
+        return (getattr, (HistoryBuffer, '__init__'))
+
+
+def test_checkpoint_getattr_is_limited_to_history_buffer_statistics(tmp_path):
+    bad = tmp_path / 'sneaky.pth'
+    torch.save(dict(meta=dict(x=SneakyAttribute())), bad)
+    with pytest.raises(pickle.UnpicklingError, match='only the statistics methods'):
+        torch.load(bad, map_location='cpu', weights_only=True)
