@@ -1,0 +1,103 @@
+# Talk2Radar on the VoD LiDAR (x, y, z, reflectance), the paper's LiDAR rows.
+#
+# Data: `t2r create-data --root data/talk2radar --sensor lidar --out data/talk2radar/lidar`.
+default_scope = 'mmdet3d'
+custom_imports = dict(imports=['t2r_plugin'], allow_failed_imports=False)
+
+dataset_type = 'Talk2RadarDataset'
+data_root = 'data/talk2radar/'
+sensor = 'lidar'
+info_prefix = 'lidar/'  # create-data --out <data_root>/lidar
+class_names = ['Pedestrian', 'Cyclist', 'Car']
+metainfo = dict(classes=class_names)
+point_cloud_range = [0, -25.6, -3, 51.2, 25.6, 2]
+input_modality = dict(use_lidar=True, use_camera=False)
+backend_args = None
+
+point_features = ['x', 'y', 'z', 'reflectance']
+num_point_features = 4
+
+meta_keys = ('sample_idx', 'frame_id', 'prompt', 'prompt_id', 'prompt_tags', 'lidar_path',
+             'num_pts_feats', 'point_feature_names', 'lidar2cam', 'cam2img', 'lidar2img',
+             'box_mode_3d', 'box_type_3d', 'pcd_horizontal_flip', 'pcd_vertical_flip',
+             'pcd_scale_factor', 'pcd_rotation', 'pcd_rotation_angle', 'pcd_trans',
+             'transformation_3d_flow', 'prompt_flip_skipped', 'prompt_frozen_aug')
+
+train_pipeline = [
+    dict(type='LoadTalk2RadarPoints', use_features=point_features, backend_args=backend_args),
+    dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True),
+    dict(type='PromptAwareRandomFlip3D', flip_ratio_bev_horizontal=0.5),
+    dict(type='PromptAwareGlobalRotScaleTrans',
+         rot_range=[-0.78539816, 0.78539816],
+         scale_ratio_range=[0.95, 1.05],
+         translation_std=[0, 0, 0]),
+    dict(type='PointsRangeFilter', point_cloud_range=point_cloud_range),
+    dict(type='ObjectRangeFilter', point_cloud_range=point_cloud_range),
+    dict(type='PointShuffle'),
+    dict(type='Pack3DDetInputs', keys=['points', 'gt_bboxes_3d', 'gt_labels_3d'],
+         meta_keys=meta_keys),
+]
+test_pipeline = [
+    dict(type='LoadTalk2RadarPoints', use_features=point_features, backend_args=backend_args),
+    dict(type='PointsRangeFilter', point_cloud_range=point_cloud_range),
+    dict(type='Pack3DDetInputs', keys=['points'], meta_keys=meta_keys),
+]
+eval_pipeline = test_pipeline
+
+train_dataloader = dict(
+    batch_size=4,
+    num_workers=2,
+    persistent_workers=True,
+    sampler=dict(type='DefaultSampler', shuffle=True),
+    dataset=dict(
+        type=dataset_type,
+        data_root=data_root,
+        ann_file=info_prefix + 'talk2radar_infos_train.pkl',
+        pipeline=train_pipeline,
+        modality=input_modality,
+        metainfo=metainfo,
+        filter_empty_gt=True,
+        test_mode=False,
+        box_type_3d='LiDAR',
+        backend_args=backend_args))
+val_dataloader = dict(
+    batch_size=1,
+    num_workers=1,
+    persistent_workers=True,
+    drop_last=False,
+    sampler=dict(type='DefaultSampler', shuffle=False),
+    dataset=dict(
+        type=dataset_type,
+        data_root=data_root,
+        ann_file=info_prefix + 'talk2radar_infos_val.pkl',
+        pipeline=test_pipeline,
+        modality=input_modality,
+        metainfo=metainfo,
+        test_mode=True,
+        box_type_3d='LiDAR',
+        backend_args=backend_args))
+test_dataloader = dict(
+    batch_size=1,
+    num_workers=1,
+    persistent_workers=True,
+    drop_last=False,
+    sampler=dict(type='DefaultSampler', shuffle=False),
+    dataset=dict(
+        type=dataset_type,
+        data_root=data_root,
+        ann_file=info_prefix + 'talk2radar_infos_test.pkl',
+        pipeline=test_pipeline,
+        modality=input_modality,
+        metainfo=metainfo,
+        test_mode=True,
+        box_type_3d='LiDAR',
+        backend_args=backend_args))
+
+val_evaluator = dict(
+    type='Talk2RadarMetric', ann_file=data_root + info_prefix + 'talk2radar_infos_val.pkl')
+test_evaluator = dict(
+    type='Talk2RadarMetric', ann_file=data_root + info_prefix + 'talk2radar_infos_test.pkl')
+
+vis_backends = [dict(type='LocalVisBackend')]
+visualizer = dict(
+    type='Det3DLocalVisualizer', vis_backends=vis_backends, name='visualizer')

@@ -1,0 +1,665 @@
+"""A synthetic Talk2Radar dataset: physically consistent 4D-radar scenes with grounded prompts.
+
+The output has the Talk2Radar/VoD layout and is read by the converter unchanged::
+
+    <out>/<sensor>/training/velodyne/<id>.bin   float32 N x 7 (x, y, z, RCS, v_r,
+                                                v_r_compensated, time)
+    <out>/<sensor>/training/calib/<id>.txt      VoD-like calibration (radar -> camera, P2)
+    <out>/<sensor>/training/label_2/<id>.txt    referents of the frame's first prompt, 16 columns
+    <out>/<sensor>/training/prompt/<id>.txt     the frame's first prompt
+    <out>/ImageSets/{train,val,test}.txt
+    <out>/prompts.jsonl                         every prompt: {"frame", "prompt", "objects", "tags"}
+
+What makes grounding learnable is that the referents differ from the other objects in what
+the radar sees:
+
+- *Class*: cars, cyclists and pedestrians have class-typical sizes, point counts (the paper's
+  per-class means, decreasing with range) and RCS (car > cyclist > pedestrian).
+- *Position*: lanes, bike lanes, sidewalks and crossings put objects left / ahead / right of
+  the ego vehicle at 3-48 m; the prompt's side and depth words are evaluated on the box
+  centre.
+- *Motion*: ``v_r_compensated`` is the radial component of the object's ground velocity and
+  ``v_r`` that of its velocity relative to the moving ego vehicle; in the accumulated scans
+  (``time`` = 0, -1, ...) a moving object's earlier returns sit where it was then, so speed
+  also shows as a trail.
+
+Clutter (road returns, building facades, poles) and ghost points fill the radar's +-60 deg
+field of view. Agents are placed inside the camera image (VoD annotates the camera field of
+view), at most 28 deg off the radar axis.
+
+The scenes are exact: referents are the objects that satisfy the prompt's
+:class:`~t2r_plugin.datasets.prompts.GroundingQuery`, and a query is only used when no object
+of its class sits near one of its decision boundaries. Everything is deterministic for a
+seed (each frame has its own generator seeded by ``(seed, frame_index)``, so
+:func:`synthesize_frame` rebuilds any single frame, with per-point object ownership).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import os.path as osp
+import time
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .errors import Talk2RadarDataError
+from .prompts import (CATEGORIES, DepthSpec, GroundingQuery, ObjectKinematics, SpeedSpec,
+                      referents_of, render_query)
+from .vod_io import (SENSOR_NUM_SCANS, VOD_IMAGE_SHAPE, KittiObject, format_label_line,
+                     write_calib, write_points)
+
+#: VoD-like camera intrinsics (px): fx, fy, cx, cy of the rectified left camera.
+CAMERA_INTRINSICS = (1495.468642, 1495.468642, 961.272442, 624.89592)
+#: Radar scan period (s): the ZF FRGen21 runs at about 13 Hz.
+SCAN_PERIOD = 0.077
+#: Height of the ground below the radar origin (m).
+GROUND_Z = -0.75
+#: Agents are placed at most this far off the radar axis (rad), inside the camera image.
+AGENT_MAX_AZIMUTH = math.radians(28.0)
+#: Radar field of view (rad, half angle) and maximum range (m) for clutter.
+RADAR_HALF_FOV = math.radians(60.0)
+RADAR_MAX_RANGE = 50.0
+
+# Class statistics. ``points``: mean returns per object for 1 / 3 / 5 accumulated scans
+# (Talk2Radar paper, Table II). ``rcs``: mean and spread (dBsm). ``doppler``: micro-Doppler
+# spread (m/s) of moving limbs / wheels.
+CLASS_SPECS: Dict[str, dict] = {
+    'Car': dict(length=(3.9, 4.8), width=(1.7, 1.95), height=(1.4, 1.7), speed=(3.0, 12.0),
+                p_static=0.4, rcs=(8.0, 5.0), doppler=0.05, points={1: 3.6, 3: 11.8, 5: 18.7}),
+    'Cyclist': dict(length=(1.6, 1.9), width=(0.55, 0.8), height=(1.6, 1.9),
+                    speed=(2.5, 6.5), p_static=0.25, rcs=(-1.0, 4.0), doppler=0.3,
+                    points={1: 3.8, 3: 9.6, 5: 12.1}),
+    'Pedestrian': dict(length=(0.45, 0.75), width=(0.5, 0.75), height=(1.55, 1.9),
+                       speed=(0.8, 1.9), p_static=0.35, rcs=(-6.0, 4.0), doppler=0.4,
+                       points={1: 2.0, 3: 5.3, 5: 7.4}, gain=1.1),
+}
+CLASS_PROBS = {'Car': 0.45, 'Pedestrian': 0.30, 'Cyclist': 0.25}
+# Returns per object fall off with range r (m) as exp(-r / 20); RANGE_GAIN (times a class's
+# ``gain``, 1 unless set: pedestrians stand farther out, on sidewalks) makes the class means
+# above hold on average over the placement distribution (measured: see docs/data.md).
+RANGE_DECAY = 20.0
+RANGE_GAIN = 3.5
+
+SPLIT_FRACTIONS = (('train', 0.60), ('val', 0.15), ('test', 0.25))
+
+
+@dataclass
+class SyntheticObject:
+    """An agent of a synthetic scene, in the radar frame (x forward, y left, z up).
+
+    Attributes:
+        category: 'Car', 'Pedestrian' or 'Cyclist'.
+        center: Bottom centre (x, y, z) at the current scan (m).
+        size: (l, w, h) (m).
+        heading: Yaw of the length axis from +x, counter-clockwise (rad).
+        velocity: Ground velocity (vx, vy) (m/s).
+    """
+    category: str
+    center: Tuple[float, float, float]
+    size: Tuple[float, float, float]
+    heading: float
+    velocity: Tuple[float, float]
+
+    @property
+    def kinematics(self) -> ObjectKinematics:
+        return ObjectKinematics(self.category, self.center[0], self.center[1],
+                                self.velocity[0], self.velocity[1])
+
+
+@dataclass
+class SyntheticPrompt:
+    """A prompt of a frame with its referents (indices into ``SyntheticFrame.objects``)."""
+    text: str
+    query: GroundingQuery
+    referents: List[int]
+    tags: List[str]
+
+
+@dataclass
+class SyntheticFrame:
+    """One synthetic frame.
+
+    Attributes:
+        frame_id: 5-digit id.
+        points: (N, 7) float32 radar points.
+        point_owner: (N,) int32, index of the object that produced each point, -1 for clutter
+            and ghosts.
+        objects: The agents.
+        labels: KITTI label of each agent (camera frame), same order as ``objects``.
+        calib: ``P2`` (3, 4), ``R0_rect`` (3, 3), ``Tr_velo_to_cam`` (3, 4).
+        prompts: The frame's prompts (the first one goes to ``prompt/`` and ``label_2/``).
+        ego_speed: Ego speed along +x (m/s).
+        num_scans: Accumulated scans (``time`` runs 0 .. -(num_scans - 1)).
+        scan_period: Seconds between scans.
+    """
+    frame_id: str
+    points: np.ndarray
+    point_owner: np.ndarray
+    objects: List[SyntheticObject]
+    labels: List[KittiObject]
+    calib: Dict[str, np.ndarray]
+    prompts: List[SyntheticPrompt]
+    ego_speed: float
+    num_scans: int
+    scan_period: float = SCAN_PERIOD
+
+    @property
+    def lidar2cam(self) -> np.ndarray:
+        """(4, 4) radar -> rectified camera."""
+        r0 = np.eye(4)
+        r0[:3, :3] = self.calib['R0_rect']
+        tr = np.eye(4)
+        tr[:3, :4] = self.calib['Tr_velo_to_cam']
+        return r0 @ tr
+
+
+# --------------------------------------------------------------------------------------------
+# geometry helpers
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    if axis == 'x':
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == 'y':
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def vod_like_calibration(rng: np.random.Generator) -> Dict[str, np.ndarray]:
+    """A VoD-like radar -> camera calibration with a small per-frame jitter.
+
+    The camera sits about 1.45 m behind and 0.95 m above the radar; radar and camera axes
+    differ by the axis permutation (camera x right, y down, z forward) and sub-degree mounting
+    angles; R0_rect is a small rectifying rotation.
+    """
+    fx, fy, cx, cy = CAMERA_INTRINSICS
+    P2 = np.array([[fx, 0.0, cx, 0.0], [0.0, fy, cy, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    axes = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    jitter = np.radians(rng.normal(0.0, 0.05, size=3))
+    mount = (_rot('z', math.radians(0.6) + jitter[0]) @ _rot('y', math.radians(0.8) + jitter[1])
+             @ _rot('x', math.radians(0.3) + jitter[2]))
+    t = np.array([0.05, 0.95, 1.45]) + rng.normal(0.0, 0.01, size=3)
+    Tr = np.concatenate([axes @ mount, t[:, None]], axis=1)
+    R0 = _rot('y', math.radians(0.1)) @ _rot('x', math.radians(-0.15))
+    return dict(P2=P2, R0_rect=R0, Tr_velo_to_cam=Tr)
+
+
+def box_corners(center: Tuple[float, float, float], size: Tuple[float, float, float],
+                heading: float) -> np.ndarray:
+    """(8, 3) corners of a bottom-centred box in the radar frame."""
+    l, w, h = size
+    local = np.array([[sx * l / 2, sy * w / 2, sz * h]
+                      for sx in (-1, 1) for sy in (-1, 1) for sz in (0, 1)])
+    rot = _rot('z', heading)
+    return local @ rot.T + np.asarray(center)
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def kitti_labels(objects: List[SyntheticObject], lidar2cam: np.ndarray, P2: np.ndarray,
+                 image_shape: Tuple[int, int] = VOD_IMAGE_SHAPE) -> List[KittiObject]:
+    """KITTI ``label_2`` records of radar-frame objects.
+
+    The bottom centre and heading go through ``lidar2cam`` (R0_rect @ Tr_velo_to_cam); the
+    image box is the P2 projection of the 8 corners clipped to the image, ``truncated`` the
+    share of that box outside the image, ``alpha = rotation_y - atan2(x, z)`` and
+    ``occluded`` (0/1/2) the share of the image box covered by nearer objects (<10 %,
+    <50 %, more).
+    """
+    height, width = image_shape
+    rot, trans = lidar2cam[:3, :3], lidar2cam[:3, 3]
+    records = []
+    for obj in objects:
+        loc = rot @ np.asarray(obj.center) + trans
+        direction = rot @ np.array([math.cos(obj.heading), math.sin(obj.heading), 0.0])
+        ry = math.atan2(-direction[2], direction[0])
+        corners = box_corners(obj.center, obj.size, obj.heading) @ rot.T + trans
+        uvw = np.concatenate([corners, np.ones((8, 1))], axis=1) @ P2.T
+        uv = uvw[:, :2] / uvw[:, 2:3]
+        x1, y1 = uv.min(axis=0)
+        x2, y2 = uv.max(axis=0)
+        full = max((x2 - x1) * (y2 - y1), 1e-6)
+        cx1, cy1 = min(max(x1, 0.0), width - 1), min(max(y1, 0.0), height - 1)
+        cx2, cy2 = min(max(x2, 0.0), width - 1), min(max(y2, 0.0), height - 1)
+        truncated = 1.0 - (cx2 - cx1) * (cy2 - cy1) / full
+        l, w, h = obj.size
+        records.append(KittiObject(
+            name=obj.category, truncated=float(np.clip(truncated, 0.0, 1.0)), occluded=0,
+            alpha=_wrap(ry - math.atan2(loc[0], loc[2])), bbox=[cx1, cy1, cx2, cy2],
+            dimensions=[h, w, l], location=loc.tolist(), rotation_y=_wrap(ry), score=1.0))
+    depth = [r.location[2] for r in records]
+    for i, rec in enumerate(records):
+        x1, y1, x2, y2 = rec.bbox
+        area = max((x2 - x1) * (y2 - y1), 1e-6)
+        covered = 0.0
+        for j, other in enumerate(records):
+            if j == i or depth[j] >= depth[i]:
+                continue
+            ox1, oy1, ox2, oy2 = other.bbox
+            iw, ih = min(x2, ox2) - max(x1, ox1), min(y2, oy2) - max(y1, oy1)
+            if iw > 0 and ih > 0:
+                covered += iw * ih / area
+        rec.occluded = 0 if covered < 0.1 else (1 if covered < 0.5 else 2)
+    return records
+
+
+# --------------------------------------------------------------------------------------------
+# scene layout
+
+def _place_agent(rng: np.random.Generator, category: str) -> Tuple[float, float, float, float]:
+    """(y, heading, speed, x_min) of an agent from its role on a straight road along +x."""
+    spec = CLASS_SPECS[category]
+    static = rng.random() < spec['p_static']
+    speed = 0.0 if static else float(rng.uniform(*spec['speed']))
+    u = rng.random()
+    if category == 'Car':
+        if static and u < 0.6:  # parked at the kerb
+            y = float(rng.choice([-1, 1]) * rng.uniform(6.0, 7.5))
+            heading = float(rng.choice([0.0, math.pi]) + rng.normal(0, 0.05))
+        elif u < 0.75:  # in a lane: ego lane and right lane drive along +x, left lane is oncoming
+            lane = rng.choice([-3.5, 0.0, 3.5])
+            y = float(lane + rng.normal(0, 0.25))
+            heading = float((math.pi if lane > 0 else 0.0) + rng.normal(0, 0.03))
+        else:  # crossing at an intersection
+            y = float(rng.uniform(-6.0, 6.0))
+            heading = float(rng.choice([-1, 1]) * math.pi / 2 + rng.normal(0, 0.05))
+    elif category == 'Cyclist':
+        if u < 0.8:  # bike lanes, keeping right
+            side = rng.choice([-1, 1])
+            y = float(side * rng.uniform(2.3, 5.0))
+            heading = float((math.pi if side > 0 else 0.0) + rng.normal(0, 0.08))
+        else:
+            y = float(rng.uniform(-6.0, 6.0))
+            heading = float(rng.choice([-1, 1]) * math.pi / 2 + rng.normal(0, 0.1))
+    else:
+        if static:
+            y = float(rng.choice([-1, 1]) * rng.uniform(2.0, 10.0))
+            heading = float(rng.uniform(-math.pi, math.pi))
+        elif u < 0.6:  # sidewalks
+            y = float(rng.choice([-1, 1]) * rng.uniform(6.5, 10.0))
+            heading = float(rng.choice([0.0, math.pi]) + rng.normal(0, 0.25))
+        else:  # crossing the road
+            y = float(rng.uniform(-6.0, 6.0))
+            heading = float(rng.choice([-1, 1]) * math.pi / 2 + rng.normal(0, 0.2))
+    x_min = max(3.0, abs(y) / math.tan(AGENT_MAX_AZIMUTH) + 1.0)
+    return y, _wrap(heading), speed, x_min
+
+
+def _layout(rng: np.random.Generator, num_agents: int,
+            num_scans: int) -> List[SyntheticObject]:
+    cats = list(CLASS_PROBS)
+    probs = np.array([CLASS_PROBS[c] for c in cats])
+    objects: List[SyntheticObject] = []
+    for _ in range(num_agents):
+        category = cats[rng.choice(len(cats), p=probs)]
+        spec = CLASS_SPECS[category]
+        size = tuple(float(rng.uniform(*spec[k])) for k in ('length', 'width', 'height'))
+        radius = 0.5 * math.hypot(size[0], size[1])
+        for _attempt in range(20):
+            y, heading, speed, x_min = _place_agent(rng, category)
+            if x_min > 47.0:
+                continue
+            x = float(rng.uniform(x_min, 48.0))
+            # Where it was at the oldest scan: still in front of the radar, in its view.
+            back = (num_scans - 1) * SCAN_PERIOD * speed
+            x_old, y_old = x - back * math.cos(heading), y - back * math.sin(heading)
+            if x_old < 2.0 + size[0] / 2 or abs(math.atan2(y_old, x_old)) > RADAR_HALF_FOV - 0.1:
+                continue
+            if all(math.hypot(x - o.center[0], y - o.center[1])
+                   > radius + 0.5 * math.hypot(o.size[0], o.size[1]) + 0.5 for o in objects):
+                objects.append(SyntheticObject(
+                    category, (x, y, GROUND_Z + float(rng.normal(0, 0.03))), size, heading,
+                    (speed * math.cos(heading), speed * math.sin(heading))))
+                break
+    return objects
+
+
+# --------------------------------------------------------------------------------------------
+# radar returns
+
+def _radial(points: np.ndarray, sensor_x: np.ndarray, vel: np.ndarray,
+            ego_speed: float) -> Tuple[np.ndarray, np.ndarray]:
+    """(v_r_compensated, v_r) of points (M, 3) with ground velocity ``vel`` (M, 2) seen by a
+    sensor at (sensor_x, 0, 0) moving at ``ego_speed`` along +x; positive = moving away."""
+    rel = points.copy()
+    rel[:, 0] -= sensor_x
+    unit = rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-6)
+    v_comp = unit[:, 0] * vel[:, 0] + unit[:, 1] * vel[:, 1]
+    return v_comp, v_comp - ego_speed * unit[:, 0]
+
+
+def _object_points(rng: np.random.Generator, obj: SyntheticObject, num_points: int,
+                   num_scans: int, ego_speed: float) -> np.ndarray:
+    """(M, 7) returns of one object around its visible side faces, over the scans."""
+    spec = CLASS_SPECS[obj.category]
+    l, w, h = obj.size
+    scan = rng.integers(0, num_scans, size=num_points)
+    vel = np.asarray(obj.velocity)
+    centers = np.asarray(obj.center[:2])[None] - scan[:, None] * SCAN_PERIOD * vel[None]
+    sensor_x = -ego_speed * SCAN_PERIOD * scan
+    e_l = np.array([math.cos(obj.heading), math.sin(obj.heading)])
+    e_w = np.array([-e_l[1], e_l[0]])
+    # Faces: +l, -l, +w, -w (outward normal, half extent along it, face length).
+    normals = np.stack([e_l, -e_l, e_w, -e_w])
+    half = np.array([l / 2, l / 2, w / 2, w / 2])
+    face_len = np.array([w, w, l, l])
+    to_face = centers[:, None, :] + normals[None] * half[None, :, None]
+    to_face[..., 0] -= sensor_x[:, None]
+    dist = np.maximum(np.linalg.norm(to_face, axis=2), 1e-6)
+    facing = -(to_face * normals[None]).sum(axis=2) / dist  # > 0 when visible
+    weights = np.clip(facing, 0.0, None) * face_len[None]
+    weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1e-9)
+    face = (weights.cumsum(axis=1) < rng.random((num_points, 1))).sum(axis=1).clip(0, 3)
+    depth_in = rng.uniform(0.02, 0.15, size=num_points) * np.where(face < 2, l, w)
+    along = rng.uniform(-0.45, 0.45, size=num_points) * face_len[face]
+    u_l = np.where(face < 2, np.where(face == 0, 1, -1) * (l / 2 - depth_in), along)
+    u_w = np.where(face < 2, along, np.where(face == 2, 1, -1) * (w / 2 - depth_in))
+    u_l = np.clip(u_l + rng.normal(0, 0.03, num_points), -0.48 * l, 0.48 * l)
+    u_w = np.clip(u_w + rng.normal(0, 0.03, num_points), -0.48 * w, 0.48 * w)
+    xy = centers + u_l[:, None] * e_l + u_w[:, None] * e_w
+    z = obj.center[2] + h * rng.beta(2.0, 2.5, size=num_points).clip(0.03, 0.97)
+    xyz = np.concatenate([xy, z[:, None]], axis=1)
+    v_comp, v_rel = _radial(xyz, sensor_x, np.broadcast_to(vel, (num_points, 2)), ego_speed)
+    moving = float(np.hypot(*vel) > 0.1)
+    noise = rng.normal(0, 0.05, num_points) + moving * rng.normal(0, spec['doppler'], num_points)
+    rcs_mean, rcs_std = spec['rcs']
+    rcs = rcs_mean + rng.normal(0, 2.0) + rng.normal(0, rcs_std, num_points)
+    return np.column_stack([xyz, rcs, v_rel + noise, v_comp + noise, -scan.astype(np.float64)])
+
+
+def _static_points(rng: np.random.Generator, xyz: np.ndarray, scan: np.ndarray, rcs: np.ndarray,
+                   ego_speed: float, v_comp: Optional[np.ndarray] = None) -> np.ndarray:
+    sensor_x = -ego_speed * SCAN_PERIOD * scan
+    zeros = np.zeros((len(xyz), 2))
+    comp, rel = _radial(xyz, sensor_x, zeros, ego_speed)
+    if v_comp is not None:  # ghosts carry a spurious velocity
+        comp, rel = comp + v_comp, rel + v_comp
+    noise = rng.normal(0, 0.08, len(xyz))
+    return np.column_stack([xyz, rcs, rel + noise, comp + noise, -scan.astype(np.float64)])
+
+
+def _clutter(rng: np.random.Generator, num_scans: int, ego_speed: float) -> np.ndarray:
+    """Road returns, facades, poles and ghosts over ``num_scans`` scans, (M, 7)."""
+    parts = []
+    # Road surface and small debris, uniform in the field of view.
+    n = rng.poisson(20 * num_scans)
+    rng_ = np.sqrt(rng.uniform(2.0 ** 2, RADAR_MAX_RANGE ** 2, n))
+    az = rng.uniform(-RADAR_HALF_FOV, RADAR_HALF_FOV, n)
+    xyz = np.column_stack([rng_ * np.cos(az), rng_ * np.sin(az), GROUND_Z + rng.normal(0, .15, n)])
+    parts.append(_static_points(rng, xyz, rng.integers(0, num_scans, n),
+                                rng.normal(-10.0, 6.0, n), ego_speed))
+    # Facades on both sides of the road.
+    for side in (-1, 1):
+        y_wall = side * rng.uniform(9.0, 14.0)
+        n = rng.poisson(15 * num_scans)
+        x = rng.uniform(abs(y_wall) / math.tan(RADAR_HALF_FOV), RADAR_MAX_RANGE, n)
+        xyz = np.column_stack([x, y_wall + rng.normal(0, 0.2, n), rng.uniform(-0.7, 3.0, n)])
+        parts.append(_static_points(rng, xyz, rng.integers(0, num_scans, n),
+                                    rng.normal(5.0, 8.0, n), ego_speed))
+    # Poles and signs: strong, compact reflectors.
+    for _ in range(rng.integers(3, 9)):
+        px = rng.uniform(4.0, RADAR_MAX_RANGE)
+        py = rng.choice([-1, 1]) * rng.uniform(4.5, 9.0)
+        if abs(math.atan2(py, px)) > RADAR_HALF_FOV:
+            continue
+        n = rng.poisson(1.5 * num_scans)
+        xyz = np.column_stack([px + rng.normal(0, .1, n), py + rng.normal(0, .1, n),
+                               rng.uniform(-0.7, 2.5, n)])
+        parts.append(_static_points(rng, xyz, rng.integers(0, num_scans, n),
+                                    rng.normal(12.0, 5.0, n), ego_speed))
+    # Multipath ghosts with spurious Doppler.
+    n = rng.poisson(2 * num_scans)
+    rng_ = rng.uniform(5.0, RADAR_MAX_RANGE, n)
+    az = rng.uniform(-RADAR_HALF_FOV, RADAR_HALF_FOV, n)
+    xyz = np.column_stack([rng_ * np.cos(az), rng_ * np.sin(az), rng.uniform(-1.0, 3.0, n)])
+    parts.append(_static_points(rng, xyz, rng.integers(0, num_scans, n),
+                                rng.normal(-12.0, 4.0, n), ego_speed,
+                                v_comp=rng.normal(0, 3.0, n)))
+    clutter = np.concatenate(parts, axis=0)
+    # The radar only reports returns inside its field of view.
+    in_fov = ((np.abs(np.arctan2(clutter[:, 1], clutter[:, 0])) <= RADAR_HALF_FOV)
+              & (np.hypot(clutter[:, 0], clutter[:, 1]) <= RADAR_MAX_RANGE))
+    return clutter[in_fov]
+
+
+def _inside_any(points: np.ndarray, objects: List[SyntheticObject], pad: float) -> np.ndarray:
+    inside = np.zeros(len(points), dtype=bool)
+    for obj in objects:
+        l, w, h = obj.size
+        d = points[:, :2] - np.asarray(obj.center[:2])
+        c, s = math.cos(obj.heading), math.sin(obj.heading)
+        lx, ly = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
+        dz = points[:, 2] - obj.center[2]
+        inside |= ((np.abs(lx) <= l / 2 + pad) & (np.abs(ly) <= w / 2 + pad)
+                   & (dz >= -pad) & (dz <= h + pad))
+    return inside
+
+
+# --------------------------------------------------------------------------------------------
+# prompts
+
+def _candidate_query(rng: np.random.Generator, anchor: ObjectKinematics) -> GroundingQuery:
+    """A random query that the anchor object satisfies."""
+    kinds = ['side', 'depth', 'motion'] + (['speed'] if anchor.speed >= 0.8 else [])
+    k = int(rng.choice([0, 1, 2, 3], p=[0.1, 0.35, 0.35, 0.2]))
+    chosen = set(rng.permutation(kinds)[:k].tolist())
+    side = anchor.side if 'side' in chosen else None
+    motion = anchor.motion if 'motion' in chosen else None
+    depth = speed = None
+    if 'depth' in chosen:
+        x = anchor.x
+        kind = rng.choice(['between', 'between', 'closer', 'farther'])
+        lo = 5.0 * math.floor(x / 5.0) - 5.0 * rng.integers(0, 2)
+        hi = 5.0 * math.ceil(x / 5.0) + 5.0 * rng.integers(0, 2)
+        hi = min(hi, 50.0)
+        if kind == 'between' and lo >= 5.0:
+            depth = DepthSpec('between', lo, hi)
+        elif kind == 'farther' and lo >= 5.0:
+            depth = DepthSpec('farther', lo, math.inf)
+        else:
+            depth = DepthSpec('closer', 0.0, hi)
+    if 'speed' in chosen:
+        v = anchor.speed
+        kind = rng.choice(['about', 'about', 'faster', 'slower'])
+        if kind == 'about':
+            kmh = 5.0 * round(v * 3.6 / 5.0)
+            if rng.random() < 0.3 and kmh > 0 and abs(v - kmh / 3.6) < 0.6:
+                speed = SpeedSpec('about', kmh, 'km/h')
+            else:
+                speed = SpeedSpec('about', float(max(1, round(v))), 'm/s')
+        elif kind == 'faster' and math.floor(v) >= 1:
+            speed = SpeedSpec('faster', float(max(1, math.floor(v) - rng.integers(0, 2))))
+        else:
+            speed = SpeedSpec('slower', float(math.ceil(v) + rng.integers(0, 2)))
+    return GroundingQuery(anchor.category, side=side, depth=depth, speed=speed, motion=motion)
+
+
+def _frame_prompts(rng: np.random.Generator, objects: List[SyntheticObject],
+                   num_prompts: int, max_tries: int = 80) -> List[SyntheticPrompt]:
+    kin = [o.kinematics for o in objects]
+    prompts: List[SyntheticPrompt] = []
+    seen = set()
+    for _ in range(max_tries):
+        if len(prompts) >= num_prompts or not kin:
+            break
+        anchor = kin[rng.integers(len(kin))]
+        query = _candidate_query(rng, anchor)
+        if not query.matches(anchor) or not all(query.is_clear(o) for o in kin):
+            continue
+        referents = referents_of(query, kin)
+        key = tuple(referents)
+        if key in seen:
+            continue
+        seen.add(key)
+        num_in_class = sum(o.category == query.category for o in kin)
+        text = render_query(query, len(referents), rng, num_in_class=num_in_class)
+        prompts.append(SyntheticPrompt(text, query, referents, query.tags()))
+    if not prompts and kin:
+        # A class-only query has no boundary, so every scene with an agent gets a prompt.
+        query = GroundingQuery(kin[0].category)
+        referents = referents_of(query, kin)
+        text = render_query(query, len(referents), rng, num_in_class=len(referents))
+        prompts.append(SyntheticPrompt(text, query, referents, query.tags()))
+    return prompts
+
+
+# --------------------------------------------------------------------------------------------
+# frames and datasets
+
+def synthesize_frame(frame_index: int, seed: int = 0, sensor: str = 'radar_5frames',
+                     prompts_per_frame: int = 3) -> SyntheticFrame:
+    """Build one synthetic frame (deterministic for ``(seed, frame_index)``).
+
+    Args:
+        frame_index: Frame number; the id is its 5-digit form.
+        seed: Dataset seed.
+        sensor: Radar folder (``radar``: 1 scan, ``radar_3_scans``: 3, ``radar_5frames`` /
+            ``radar_5_scans``: 5).
+        prompts_per_frame: Prompts to write (fewer when the scene has fewer distinct
+            referent sets).
+
+    Returns:
+        The :class:`SyntheticFrame`.
+    """
+    if sensor not in SENSOR_NUM_SCANS:
+        raise Talk2RadarDataError(
+            f'synthetic data is radar only; sensor must be one of {sorted(SENSOR_NUM_SCANS)}, '
+            f'got {sensor!r}')
+    num_scans = SENSOR_NUM_SCANS[sensor]
+    rng = np.random.default_rng([seed, frame_index])
+    calib = vod_like_calibration(rng)
+    ego_speed = 0.0 if rng.random() < 0.3 else float(rng.uniform(2.0, 10.0))
+    objects = _layout(rng, int(rng.integers(3, 9)), num_scans)
+    prompts = _frame_prompts(rng, objects, prompts_per_frame)
+
+    chunks, owners = [], []
+    for i, obj in enumerate(objects):
+        mean = CLASS_SPECS[obj.category]['points'][num_scans]
+        rng_m = math.hypot(obj.center[0], obj.center[1])
+        gain = RANGE_GAIN * CLASS_SPECS[obj.category].get('gain', 1.0)
+        n = max(1, int(rng.poisson(mean * gain * math.exp(-rng_m / RANGE_DECAY))))
+        chunks.append(_object_points(rng, obj, n, num_scans, ego_speed))
+        owners.append(np.full(n, i, dtype=np.int32))
+    clutter = _clutter(rng, num_scans, ego_speed)
+    clutter = clutter[~_inside_any(clutter, objects, pad=0.3)]
+    chunks.append(clutter)
+    owners.append(np.full(len(clutter), -1, dtype=np.int32))
+    points = np.concatenate(chunks, axis=0).astype(np.float32)
+    owner = np.concatenate(owners)
+    order = rng.permutation(len(points))  # radar files are not grouped by object
+    frame = SyntheticFrame(
+        frame_id=f'{frame_index:05d}', points=points[order], point_owner=owner[order],
+        objects=objects, labels=[], calib=calib, prompts=prompts, ego_speed=ego_speed,
+        num_scans=num_scans)
+    frame.labels = kitti_labels(objects, frame.lidar2cam, calib['P2'])
+    return frame
+
+
+def split_frames(frame_ids: List[str], seed: int) -> Dict[str, List[str]]:
+    """Deterministic train / val / test split (60 / 15 / 25 %, every split non-empty when there
+    are at least 3 frames)."""
+    n = len(frame_ids)
+    order = np.random.default_rng([seed, 7919]).permutation(n)
+    n_val = int(round(n * SPLIT_FRACTIONS[1][1]))
+    n_test = int(round(n * SPLIT_FRACTIONS[2][1]))
+    if n >= 3:
+        n_val, n_test = max(1, n_val), max(1, n_test)
+    elif n == 2:
+        n_val, n_test = 1, 0
+    else:
+        n_val = n_test = 0
+    val = sorted(frame_ids[i] for i in order[:n_val])
+    test = sorted(frame_ids[i] for i in order[n_val:n_val + n_test])
+    train = sorted(frame_ids[i] for i in order[n_val + n_test:])
+    return dict(train=train, val=val, test=test)
+
+
+def generate_dataset(out_dir: str, num_frames: int, seed: int = 0,
+                     sensor: str = 'radar_5frames', prompts_per_frame: int = 3) -> dict:
+    """Write a synthetic Talk2Radar dataset (layout in the module docstring).
+
+    Args:
+        out_dir: Dataset root to create (existing files of the same ids are overwritten).
+        num_frames: Number of frames (>= 1).
+        seed: Seed; the same seed gives byte-identical files.
+        sensor: Radar folder name (``radar``, ``radar_3_scans``, ``radar_5frames``,
+            ``radar_5_scans``).
+        prompts_per_frame: Prompts per frame in the manifest (>= 1).
+
+    Returns:
+        JSON-serialisable summary: paths, counts per split / class / tag, mean returns per
+        object and class, mean prompt length, wall time.
+    """
+    if num_frames < 1:
+        raise Talk2RadarDataError(f'num_frames must be >= 1, got {num_frames}')
+    if prompts_per_frame < 1:
+        raise Talk2RadarDataError(f'prompts_per_frame must be >= 1, got {prompts_per_frame}')
+    if sensor not in SENSOR_NUM_SCANS:
+        raise Talk2RadarDataError(
+            f'synthetic data is radar only; sensor must be one of {sorted(SENSOR_NUM_SCANS)}, '
+            f'got {sensor!r}')
+    start = time.perf_counter()
+    base = osp.join(out_dir, sensor, 'training')
+    dirs = {k: osp.join(base, k) for k in ('velodyne', 'calib', 'label_2', 'prompt')}
+    for d in dirs.values():
+        os.makedirs(d, exist_ok=True)
+    os.makedirs(osp.join(out_dir, 'ImageSets'), exist_ok=True)
+
+    objects_per_class = {c: 0 for c in CATEGORIES}
+    referents_per_class = {c: 0 for c in CATEGORIES}
+    points_per_class = {c: 0 for c in CATEGORIES}
+    tag_counts = {'motion': 0, 'depth': 0, 'velocity': 0}
+    num_prompts = num_words = num_points = 0
+    frame_ids = []
+    with open(osp.join(out_dir, 'prompts.jsonl'), 'w', encoding='utf-8') as manifest:
+        for index in range(num_frames):
+            frame = synthesize_frame(index, seed, sensor, prompts_per_frame)
+            fid = frame.frame_id
+            frame_ids.append(fid)
+            write_points(osp.join(dirs['velodyne'], fid + '.bin'), frame.points)
+            write_calib(osp.join(dirs['calib'], fid + '.txt'), **frame.calib)
+            lines = [format_label_line(rec) for rec in frame.labels]
+            first = frame.prompts[0] if frame.prompts else None
+            with open(osp.join(dirs['label_2'], fid + '.txt'), 'w') as f:
+                if first is not None:
+                    f.write(''.join(lines[i] + '\n' for i in first.referents))
+            with open(osp.join(dirs['prompt'], fid + '.txt'), 'w', encoding='utf-8') as f:
+                # A scene without a describable object still gets a (referent-free) prompt.
+                f.write((first.text if first else 'Find the truck on the left.') + '\n')
+            for prompt in frame.prompts:
+                manifest.write(json.dumps(dict(
+                    frame=fid, prompt=prompt.text,
+                    objects=[lines[i] for i in prompt.referents], tags=prompt.tags)) + '\n')
+                num_prompts += 1
+                num_words += len(prompt.text.split())
+                for tag in prompt.tags:
+                    tag_counts[tag] += 1
+                for i in prompt.referents:
+                    referents_per_class[frame.objects[i].category] += 1
+            counts = np.bincount(frame.point_owner[frame.point_owner >= 0],
+                                 minlength=len(frame.objects))
+            for obj, count in zip(frame.objects, counts):
+                objects_per_class[obj.category] += 1
+                points_per_class[obj.category] += int(count)
+            num_points += len(frame.points)
+
+    splits = split_frames(frame_ids, seed)
+    for name, ids in splits.items():
+        with open(osp.join(out_dir, 'ImageSets', f'{name}.txt'), 'w') as f:
+            f.write(''.join(i + '\n' for i in ids))
+    return dict(
+        out_dir=osp.abspath(out_dir), sensor=sensor, seed=seed, frames=num_frames,
+        prompts=num_prompts, manifest=osp.join(osp.abspath(out_dir), 'prompts.jsonl'),
+        splits={k: len(v) for k, v in splits.items()},
+        objects_per_class=objects_per_class, referents_per_class=referents_per_class,
+        mean_points_per_object={c: round(points_per_class[c] / objects_per_class[c], 2)
+                                if objects_per_class[c] else 0.0 for c in CATEGORIES},
+        mean_points_per_frame=round(num_points / num_frames, 1),
+        prompts_with_tag=tag_counts,
+        mean_prompt_words=round(num_words / max(num_prompts, 1), 2),
+        seconds=round(time.perf_counter() - start, 3))

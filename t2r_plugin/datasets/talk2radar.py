@@ -1,0 +1,179 @@
+"""``Talk2RadarDataset``: one sample per (frame, prompt, referred objects), boxes in the
+point-sensor frame, prompt text / id / tags in the sample's metainfo."""
+from __future__ import annotations
+
+import os.path as osp
+from typing import Callable, List, Optional, Sequence, Union
+
+import mmengine
+import numpy as np
+from mmengine.logging import print_log
+
+from mmdet3d.datasets import Det3DDataset
+from mmdet3d.registry import DATASETS
+from mmdet3d.structures import Box3DMode, CameraInstance3DBoxes
+
+from .errors import Talk2RadarDataError
+from .prompts import infer_prompt_tags
+
+_REQUIRED_KEYS = ('frame_id', 'prompt_id', 'prompt', 'lidar_points', 'images', 'instances')
+
+
+@DATASETS.register_module()
+class Talk2RadarDataset(Det3DDataset):
+    """Talk2Radar info files (``t2r create-data``) as an mmdet3d dataset.
+
+    Each item is one prompt of one frame; its ground truth are the objects the prompt refers
+    to. Boxes are stored in the rectified camera frame and converted here to the point-sensor
+    (radar or LiDAR) frame with the frame's own ``lidar2cam``. Labels are recomputed from the
+    class strings against ``metainfo['classes']``, so the same info file serves any class
+    set; other classes are dropped from the ground truth.
+
+    Per sample the pipeline input holds, besides mmdet3d's usual keys, ``prompt`` (str),
+    ``prompt_id`` (``'<frame>_<k>'``), ``prompt_tags`` (list of motion / depth / velocity),
+    ``frame_id``, and ``lidar2cam`` / ``cam2img`` / ``lidar2img`` (4x4 arrays); list them in
+    ``Pack3DDetInputs(meta_keys=...)`` to get them into ``Det3DDataSample.metainfo``.
+
+    Args:
+        data_root: Dataset root (the paths in the infos are relative to it). None takes the
+            ``data_root`` written into the info file.
+        ann_file: Info file (relative to ``data_root`` unless absolute).
+        metainfo: ``dict(classes=...)``; defaults to ``('Pedestrian', 'Cyclist', 'Car')``.
+        data_prefix: Prefix of the point paths, relative to ``data_root``.
+        pipeline: Transforms.
+        modality: ``dict(use_lidar=True, use_camera=False)``.
+        default_cam_key: Camera whose calibration is used (``'CAM2'``).
+        box_type_3d: Box type of the ground truth (``'LiDAR'``: point-sensor frame).
+        filter_empty_gt: In training, drop samples whose prompt refers to no object of the
+            configured classes (logged with their count). Evaluation (``test_mode``) keeps
+            every sample.
+        test_mode: Evaluation mode.
+        **kwargs: Passed to :class:`~mmdet3d.datasets.Det3DDataset`.
+    """
+
+    METAINFO = dict(
+        classes=('Pedestrian', 'Cyclist', 'Car'),
+        palette=[(106, 0, 228), (119, 11, 32), (165, 42, 42)])
+
+    def __init__(self,
+                 data_root: Optional[str] = None,
+                 ann_file: str = '',
+                 metainfo: Optional[dict] = None,
+                 data_prefix: dict = dict(pts=''),
+                 pipeline: List[Union[dict, Callable]] = [],
+                 modality: dict = dict(use_lidar=True, use_camera=False),
+                 default_cam_key: str = 'CAM2',
+                 box_type_3d: str = 'LiDAR',
+                 filter_empty_gt: bool = True,
+                 test_mode: bool = False,
+                 **kwargs) -> None:
+        if data_root is None:
+            data_root = self._data_root_from_file(ann_file)
+        classes = (metainfo or {}).get('classes')
+        if classes is not None:
+            # Det3DDataset maps configured classes onto METAINFO's; any class set is allowed
+            # here because labels are recomputed from the class strings.
+            self.METAINFO = dict(classes=tuple(classes),
+                                 palette=_palette(len(classes), self.METAINFO['palette']))
+        super().__init__(
+            data_root=data_root, ann_file=ann_file, metainfo=metainfo,
+            data_prefix=data_prefix, pipeline=pipeline, modality=modality,
+            default_cam_key=default_cam_key, box_type_3d=box_type_3d,
+            filter_empty_gt=filter_empty_gt, test_mode=test_mode, **kwargs)
+
+    @staticmethod
+    def _data_root_from_file(ann_file: str) -> str:
+        if not osp.isfile(ann_file):
+            raise Talk2RadarDataError(
+                f'{ann_file}: info file not found (run `t2r create-data`), and no data_root '
+                f'was given')
+        root = mmengine.load(ann_file).get('metainfo', {}).get('data_root')
+        if not root:
+            raise Talk2RadarDataError(f'{ann_file}: metainfo has no data_root; pass data_root')
+        return root
+
+    def load_data_list(self) -> List[dict]:
+        """Load and check the info file (a clear error for a missing or foreign file)."""
+        if not osp.isfile(self.ann_file):
+            raise Talk2RadarDataError(
+                f'{self.ann_file}: info file not found (write it with `t2r create-data`)')
+        raw = mmengine.load(self.ann_file)
+        if not isinstance(raw, dict) or 'data_list' not in raw or 'metainfo' not in raw:
+            raise Talk2RadarDataError(
+                f'{self.ann_file}: not a Talk2Radar info file (expected a dict with metainfo '
+                f'and data_list)')
+        if raw['metainfo'].get('dataset') != 'Talk2Radar':
+            raise Talk2RadarDataError(
+                f'{self.ann_file}: metainfo.dataset is {raw["metainfo"].get("dataset")!r}, '
+                f'expected "Talk2Radar"')
+        for key, value in raw['metainfo'].items():  # configured classes take priority
+            self._metainfo.setdefault(key, value)
+        data_list = []
+        for i, info in enumerate(raw['data_list']):
+            missing = [k for k in _REQUIRED_KEYS if k not in info]
+            if missing:
+                raise Talk2RadarDataError(
+                    f'{self.ann_file}: data_list[{i}] lacks {", ".join(missing)}')
+            data_list.append(self.parse_data_info(info))
+        return data_list
+
+    def parse_data_info(self, info: dict) -> dict:
+        """Absolute point path, calibration arrays, prompt fields and annotations."""
+        cam = info['images'][self.default_cam_key]
+        info['lidar2cam'] = np.asarray(cam['lidar2cam'], dtype=np.float64)
+        info['cam2img'] = np.asarray(cam['cam2img'], dtype=np.float64)
+        info['lidar2img'] = np.asarray(cam['lidar2img'], dtype=np.float64)
+        if info.get('prompt_tags') is None:
+            info['prompt_tags'] = infer_prompt_tags(info['prompt'])
+        if self.modality.get('use_camera') and cam.get('img_path') is None:
+            raise Talk2RadarDataError(
+                f'{self.ann_file}: frame {info["frame_id"]} has no image_2 file but '
+                f'modality.use_camera is set')
+        return super().parse_data_info(info)
+
+    def parse_ann_info(self, info: dict) -> dict:
+        """Ground truth of one sample in the point-sensor frame.
+
+        Returns:
+            dict with ``gt_bboxes_3d`` (:class:`LiDARInstance3DBoxes`, (K, 7): x, y, z of the
+            bottom centre, l, w, h (m), yaw (rad)), ``gt_labels_3d`` (K,) int64,
+            ``gt_bboxes`` (K, 4) image boxes (px), ``gt_bboxes_labels`` (K,), and the raw
+            ``instances``. Instances whose class is not configured are dropped.
+        """
+        classes = list(self.metainfo['classes'])
+        instances = info['instances']
+        names = [inst['name'] for inst in instances]
+        labels = np.array([classes.index(n) if n in classes else -1 for n in names],
+                          dtype=np.int64)
+        keep = labels >= 0
+        boxes = np.array([inst['bbox_3d'] for inst in instances],
+                         dtype=np.float32).reshape(-1, 7)[keep]
+        bboxes_2d = np.array([inst['bbox'] for inst in instances],
+                             dtype=np.float32).reshape(-1, 4)[keep]
+        gt_bboxes_3d = CameraInstance3DBoxes(boxes)
+        if self.box_mode_3d != Box3DMode.CAM:
+            cam2lidar = np.linalg.inv(
+                np.asarray(info['images'][self.default_cam_key]['lidar2cam']))
+            gt_bboxes_3d = gt_bboxes_3d.convert_to(self.box_mode_3d, cam2lidar)
+        for label in labels[keep]:
+            self.num_ins_per_cat[label] += 1
+        return dict(gt_bboxes_3d=gt_bboxes_3d, gt_labels_3d=labels[keep],
+                    gt_bboxes=bboxes_2d, gt_bboxes_labels=labels[keep], instances=instances)
+
+    def filter_data(self) -> List[dict]:
+        """In training with ``filter_empty_gt``, drop samples without configured referents."""
+        if self.test_mode or not self.filter_empty_gt:
+            return self.data_list
+        kept = [d for d in self.data_list if len(d['ann_info']['gt_labels_3d']) > 0]
+        dropped = len(self.data_list) - len(kept)
+        if dropped:
+            print_log(f'Talk2RadarDataset: dropped {dropped} of {len(self.data_list)} training '
+                      f'samples whose prompt refers to no {list(self.metainfo["classes"])} '
+                      f'object', logger='current')
+        return kept
+
+
+def _palette(n: int, base: Sequence) -> list:
+    rng = np.random.default_rng(0)
+    extra = [tuple(int(v) for v in rng.integers(0, 255, 3)) for _ in range(max(0, n - len(base)))]
+    return list(base)[:n] + extra

@@ -1,0 +1,273 @@
+"""Transforms for Talk2Radar: a validating point loader and prompt-aware augmentation.
+
+Geometry that a prompt describes must stay true after augmentation:
+
+- :class:`PromptAwareRandomFlip3D`: a BEV horizontal flip (y -> -y) swaps left and right, so
+  the prompt's side words are swapped with it (:func:`~.prompts.swap_sides`); a prompt with an
+  ambiguous "left"/"right" is not flipped.
+- :class:`PromptAwareGlobalRotScaleTrans`: rotation, scaling and translation are each frozen
+  (set to identity) for prompts that they would falsify, by default
+
+  =========================================  ==================================================
+  the prompt constrains                      frozen
+  =========================================  ==================================================
+  position (left / right / ahead / lane)     rotation, translation
+  depth (metres, depth words)                rotation, translation; scaling only when the
+                                             metre numbers can be rewritten
+                                             (:func:`~.prompts.rescale_lengths`), else frozen
+  velocity (speed numbers, speed words)      scaling, translation
+  motion (approaching, crossing, ...)        translation; rotation too for "crossing"
+  =========================================  ==================================================
+
+  Radial velocities are invariant to rotations and flips about the sensor, so motion words
+  such as "approaching" survive both; a rotation turns a "crossing" object into an
+  approaching one relative to the road, so "crossing" freezes rotation.
+"""
+from __future__ import annotations
+
+from typing import Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from mmcv.transforms import BaseTransform
+
+from mmdet3d.datasets.transforms import GlobalRotScaleTrans, RandomFlip3D
+from mmdet3d.registry import TRANSFORMS
+from mmdet3d.structures.points import get_points_type
+
+from .errors import Talk2RadarDataError
+from .prompts import prompt_constraints, rescale_lengths, swap_sides
+from .vod_io import default_feature_names, points_from_bytes
+
+
+@TRANSFORMS.register_module()
+class LoadTalk2RadarPoints(BaseTransform):
+    """Load a radar / LiDAR ``.bin`` file, validate it and keep the named features.
+
+    Required keys: ``lidar_points`` (``lidar_path``, ``num_pts_feats``). Added keys:
+    ``points`` (:class:`LiDARPoints`, (N, len(use_features))), ``point_feature_names``,
+    ``num_dropped_points``.
+
+    Args:
+        use_features: Features to keep, in order, by name (case-insensitive), e.g.
+            ``['x', 'y', 'z', 'RCS', 'v_r_compensated', 'time']``. Must start with x, y, z.
+            None keeps all.
+        feature_names: Column names of the file; None uses the defaults for its column count
+            (7: x, y, z, RCS, v_r, v_r_compensated, time; 4: x, y, z, reflectance).
+        coord_type: Point type (``'LIDAR'`` for the point-sensor frame).
+        nonfinite: ``'error'`` (default) rejects files with NaN/inf values; ``'drop'`` removes
+            those points and records their count in ``num_dropped_points``.
+        allow_empty: Accept a cloud without points (else an error).
+        backend_args: mmengine file backend arguments.
+    """
+
+    def __init__(self,
+                 use_features: Optional[Sequence[str]] = None,
+                 feature_names: Optional[Sequence[str]] = None,
+                 coord_type: str = 'LIDAR',
+                 nonfinite: str = 'error',
+                 allow_empty: bool = False,
+                 backend_args: Optional[dict] = None) -> None:
+        if nonfinite not in ('error', 'drop'):
+            raise ValueError(f"nonfinite must be 'error' or 'drop', got {nonfinite!r}")
+        if use_features is not None:
+            use_features = list(use_features)
+            if [f.lower() for f in use_features[:3]] != ['x', 'y', 'z']:
+                raise ValueError(f'use_features must start with x, y, z, got {use_features}')
+            if len({f.lower() for f in use_features}) != len(use_features):
+                raise ValueError(f'use_features has duplicates: {use_features}')
+        self.use_features = use_features
+        self.feature_names = list(feature_names) if feature_names is not None else None
+        self.coord_type = coord_type
+        self.nonfinite = nonfinite
+        self.allow_empty = allow_empty
+        self.backend_args = backend_args
+
+    def _columns(self, names: Sequence[str], path: str) -> Tuple[List[int], List[str]]:
+        lower = [n.lower() for n in names]
+        if self.use_features is None:
+            return list(range(len(names))), list(names)
+        cols = []
+        for feat in self.use_features:
+            if feat.lower() not in lower:
+                raise Talk2RadarDataError(
+                    f'{path}: feature {feat!r} not among the file\'s columns {list(names)}')
+            cols.append(lower.index(feat.lower()))
+        return cols, [names[c] for c in cols]
+
+    def transform(self, results: dict) -> dict:
+        from mmengine.fileio import get
+
+        info = results['lidar_points']
+        path = info['lidar_path']
+        num_feats = int(info.get('num_pts_feats', results.get('num_pts_feats', 0)))
+        names = self.feature_names or list(default_feature_names(num_feats))
+        if len(names) != num_feats:
+            raise Talk2RadarDataError(
+                f'{path}: the info says {num_feats} features per point but feature_names has '
+                f'{len(names)} ({names})')
+        try:
+            buf = get(path, backend_args=self.backend_args)
+        except FileNotFoundError:
+            raise Talk2RadarDataError(f'{path}: point file not found') from None
+        points, dropped = points_from_bytes(buf, num_feats, path, self.allow_empty,
+                                            self.nonfinite)
+        cols, kept = self._columns(names, path)
+        points = np.ascontiguousarray(points[:, cols])
+        points_class = get_points_type(self.coord_type)
+        results['points'] = points_class(points, points_dim=points.shape[1])
+        results['point_feature_names'] = kept
+        results['num_dropped_points'] = dropped
+        return results
+
+    def __repr__(self) -> str:
+        return (f'{self.__class__.__name__}(use_features={self.use_features}, '
+                f'nonfinite={self.nonfinite!r}, allow_empty={self.allow_empty})')
+
+
+@TRANSFORMS.register_module()
+class PromptAwareRandomFlip3D(RandomFlip3D):
+    """BEV horizontal flip that keeps the prompt true.
+
+    When a flip is drawn, the prompt's side words are swapped; a prompt with an ambiguous
+    left/right word is left unflipped (``prompt_flip_skipped=True``). Vertical (x) flips would
+    put objects behind a forward-looking radar and are refused.
+
+    Required keys: ``points``, ``gt_bboxes_3d`` (optional), ``prompt``. Modified: those and
+    ``prompt``. Added: ``pcd_horizontal_flip``, ``pcd_vertical_flip``, ``prompt_flip_skipped``.
+
+    Args:
+        flip_ratio_bev_horizontal: Probability of a horizontal flip.
+        **kwargs: Passed to :class:`~mmdet3d.datasets.transforms.RandomFlip3D`.
+    """
+
+    def __init__(self, flip_ratio_bev_horizontal: float = 0.5, **kwargs) -> None:
+        if kwargs.get('flip_ratio_bev_vertical', 0.0):
+            raise ValueError('PromptAwareRandomFlip3D does not flip vertically (x -> -x would '
+                             'put objects behind a forward-looking radar)')
+        kwargs.setdefault('sync_2d', False)
+        super().__init__(flip_ratio_bev_horizontal=flip_ratio_bev_horizontal, **kwargs)
+
+    def transform(self, input_dict: dict) -> dict:
+        if 'img' in input_dict:
+            raise Talk2RadarDataError('PromptAwareRandomFlip3D handles point clouds only')
+        flip = input_dict.get('pcd_horizontal_flip')
+        if flip is None:
+            flip = bool(np.random.rand() < self.flip_ratio_bev_horizontal)
+        skipped = False
+        if flip and 'prompt' in input_dict:
+            rewritten, ok = swap_sides(input_dict['prompt'])
+            if ok:
+                input_dict['prompt'] = rewritten
+            else:
+                flip, skipped = False, True
+        input_dict['pcd_horizontal_flip'] = flip
+        input_dict['pcd_vertical_flip'] = False
+        input_dict['prompt_flip_skipped'] = skipped
+        return super().transform(input_dict)
+
+
+#: Default augmentations frozen per constraint ('rot', 'scale', 'trans').
+DEFAULT_FROZEN: Dict[str, Tuple[str, ...]] = {
+    'position': ('rot', 'trans'),
+    'depth': ('rot', 'trans'),
+    'velocity': ('scale', 'trans'),
+    'motion': ('trans',),
+    'crossing': ('rot',),
+}
+
+
+@TRANSFORMS.register_module()
+class PromptAwareGlobalRotScaleTrans(GlobalRotScaleTrans):
+    """Global rotation / scaling / translation that never falsifies the prompt.
+
+    Which augmentations a prompt freezes is given by ``frozen`` (default: the table in the
+    module docstring). For a depth prompt, scaling is applied only if ``rewrite_depth`` is set
+    and every metre number can be multiplied by the scale factor; the rewritten prompt then
+    replaces ``prompt``. Samples without a ``prompt`` key are augmented freely.
+
+    Added keys (as in mmdet3d): ``pcd_rotation``, ``pcd_rotation_angle``,
+    ``pcd_scale_factor``, ``pcd_trans``; plus ``prompt_frozen_aug`` (the frozen operations).
+
+    Args:
+        rot_range: Rotation range (rad) about z.
+        scale_ratio_range: Scale range.
+        translation_std: Translation std (m) per axis.
+        rewrite_depth: Rewrite metre numbers when scaling a depth prompt.
+        frozen: Override of :data:`DEFAULT_FROZEN`.
+        shift_height: As in mmdet3d.
+    """
+
+    def __init__(self,
+                 rot_range: Union[float, List[float]] = [-0.78539816, 0.78539816],
+                 scale_ratio_range: List[float] = [0.95, 1.05],
+                 translation_std: Union[float, List[float]] = [0, 0, 0],
+                 rewrite_depth: bool = True,
+                 frozen: Optional[Dict[str, Sequence[str]]] = None,
+                 shift_height: bool = False) -> None:
+        super().__init__(rot_range=rot_range, scale_ratio_range=scale_ratio_range,
+                         translation_std=translation_std, shift_height=shift_height)
+        self.rewrite_depth = rewrite_depth
+        self.frozen = {k: tuple(v) for k, v in (frozen or DEFAULT_FROZEN).items()}
+        bad = {op for ops in self.frozen.values() for op in ops} - {'rot', 'scale', 'trans'}
+        if bad:
+            raise ValueError(f'frozen operations must be rot / scale / trans, got {sorted(bad)}')
+
+    def frozen_ops(self, prompt: Optional[str]) -> set:
+        """The operations the prompt forbids (before any depth rewriting)."""
+        if prompt is None:
+            return set()
+        cons = prompt_constraints(prompt)
+        ops = set()
+        for name in ('position', 'depth', 'velocity', 'motion', 'crossing'):
+            if getattr(cons, name):
+                ops.update(self.frozen.get(name, ()))
+        if cons.depth and not self.rewrite_depth:
+            ops.add('scale')
+        return ops
+
+    def transform(self, input_dict: dict) -> dict:
+        prompt = input_dict.get('prompt')
+        frozen = self.frozen_ops(prompt)
+        input_dict.setdefault('transformation_3d_flow', [])
+
+        angle = 0.0 if 'rot' in frozen else float(np.random.uniform(*self.rot_range))
+        boxes = input_dict.get('gt_bboxes_3d')
+        if boxes is not None and len(boxes.tensor) != 0:
+            input_dict['points'], rot_mat_t = boxes.rotate(angle, input_dict['points'])
+        else:
+            rot_mat_t = input_dict['points'].rotate(angle)
+        input_dict['pcd_rotation'] = rot_mat_t
+        input_dict['pcd_rotation_angle'] = angle
+
+        if 'scale' in frozen:
+            scale = 1.0
+        else:
+            scale = float(input_dict.get(
+                'pcd_scale_factor', np.random.uniform(*self.scale_ratio_range)))
+            if prompt is not None and prompt_constraints(prompt).depth and scale != 1.0:
+                rewritten = rescale_lengths(prompt, scale)
+                if rewritten is None:
+                    scale = 1.0
+                    frozen.add('scale')
+                else:
+                    input_dict['prompt'] = rewritten
+        input_dict['pcd_scale_factor'] = scale
+        self._scale_bbox_points(input_dict)
+
+        if 'trans' in frozen:
+            trans = np.zeros(3, dtype=np.float32)
+        else:
+            trans = np.random.normal(scale=np.array(self.translation_std, dtype=np.float32),
+                                     size=3).astype(np.float32)
+        input_dict['points'].translate(trans)
+        if boxes is not None:
+            boxes.translate(trans)
+        input_dict['pcd_trans'] = trans
+        input_dict['prompt_frozen_aug'] = sorted(frozen)
+        input_dict['transformation_3d_flow'].extend(['R', 'S', 'T'])
+        return input_dict
+
+    def __repr__(self) -> str:
+        return (f'{self.__class__.__name__}(rot_range={self.rot_range}, '
+                f'scale_ratio_range={self.scale_ratio_range}, '
+                f'translation_std={self.translation_std}, rewrite_depth={self.rewrite_depth})')

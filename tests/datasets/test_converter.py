@@ -1,0 +1,153 @@
+"""The info converter: contract of docs/info_format.md, manifest and release layouts."""
+import json
+import os
+import os.path as osp
+import shutil
+
+import mmengine
+import numpy as np
+import pytest
+
+from t2r_plugin.datasets.converter import convert_split, create_info_files, read_manifest
+from t2r_plugin.datasets.vod_io import read_calib, read_labels
+
+SENSOR = 'radar_5frames'
+INFO_KEYS = {'sample_idx', 'frame_id', 'prompt_id', 'prompt', 'prompt_tags', 'lidar_points',
+             'images', 'calib', 'instances'}
+INSTANCE_KEYS = {'name', 'bbox', 'bbox_label', 'bbox_label_3d', 'bbox_3d', 'truncated',
+                 'occluded', 'alpha', 'score'}
+
+
+def test_contract(synth_root, synth_infos):
+    assert set(synth_infos) == {'train', 'val', 'test'}
+    with open(osp.join(synth_root, 'prompts.jsonl')) as f:
+        manifest = [json.loads(line) for line in f]
+    total = 0
+    for split, path in synth_infos.items():
+        assert osp.basename(path) == f'talk2radar_infos_{split}.pkl'
+        data = mmengine.load(path)
+        meta = data['metainfo']
+        assert meta == dict(dataset='Talk2Radar', info_version='1.0', sensor=SENSOR,
+                            classes=['Pedestrian', 'Cyclist', 'Car'],
+                            data_root=osp.abspath(synth_root))
+        for i, info in enumerate(data['data_list']):
+            assert set(info) == INFO_KEYS
+            assert info['sample_idx'] == i
+            assert info['prompt_id'].startswith(info['frame_id'] + '_')
+            fid = info['frame_id']
+            assert info['lidar_points'] == dict(
+                num_pts_feats=7, lidar_path=f'{SENSOR}/training/velodyne/{fid}.bin')
+            cam = info['images']['CAM2']
+            assert cam['img_path'] is None and (cam['height'], cam['width']) == (1216, 1936)
+            calib = read_calib(osp.join(synth_root, SENSOR, 'training', 'calib', fid + '.txt'))
+            r0 = np.eye(4)
+            r0[:3, :3] = calib['R0_rect']
+            tr = np.eye(4)
+            tr[:3, :4] = calib['Tr_velo_to_cam']
+            np.testing.assert_allclose(cam['lidar2cam'], r0 @ tr)
+            np.testing.assert_allclose(np.asarray(cam['cam2img'])[:3], calib['P2'])
+            np.testing.assert_allclose(cam['cam2img'][3], [0, 0, 0, 1])
+            np.testing.assert_allclose(cam['lidar2img'],
+                                       np.asarray(cam['cam2img']) @ np.asarray(cam['lidar2cam']))
+            np.testing.assert_allclose(info['calib']['P2'], calib['P2'])
+            for inst in info['instances']:
+                assert set(inst) == INSTANCE_KEYS
+                assert inst['bbox_label'] == inst['bbox_label_3d'] == \
+                    ['Pedestrian', 'Cyclist', 'Car'].index(inst['name'])
+            k = int(info['prompt_id'].split('_')[1])
+            entry = [e for e in manifest if e['frame'] == fid][k]
+            assert info['prompt'] == entry['prompt'] and info['prompt_tags'] == entry['tags']
+            assert len(info['instances']) == len(entry['objects'])
+        total += len(data['data_list'])
+    assert total == len(manifest)  # one sample per manifest prompt
+
+
+def test_bbox_3d_is_kitti_reordered(synth_root, synth_infos):
+    data = mmengine.load(synth_infos['train'])
+    info = next(d for d in data['data_list'] if d['prompt_id'].endswith('_0'))
+    labels = read_labels(osp.join(synth_root, SENSOR, 'training', 'label_2',
+                                  info['frame_id'] + '.txt'))
+    for obj, inst in zip(labels, info['instances']):
+        height, width, length = obj.dimensions
+        assert inst['bbox_3d'] == pytest.approx(
+            [*obj.location, length, height, width, obj.rotation_y])
+        assert inst['bbox'] == pytest.approx(obj.bbox)
+        assert inst['alpha'] == pytest.approx(obj.alpha)
+
+
+def test_release_layout_one_prompt_per_frame(synth_root, tmp_path):
+    root = str(tmp_path / 'data')
+    shutil.copytree(synth_root, root)
+    os.remove(osp.join(root, 'prompts.jsonl'))
+    written = create_info_files(root, SENSOR, str(tmp_path / 'out'))
+    data = mmengine.load(written['val'])
+    frames = open(osp.join(root, 'ImageSets', 'val.txt')).read().split()
+    assert [d['frame_id'] for d in data['data_list']] == frames
+    for info in data['data_list']:
+        assert info['prompt_id'] == info['frame_id'] + '_0'
+        with open(osp.join(root, SENSOR, 'training', 'prompt', info['frame_id'] + '.txt')) as f:
+            assert info['prompt'] == f.read().strip()
+        assert len(info['instances']) == len(read_labels(
+            osp.join(root, SENSOR, 'training', 'label_2', info['frame_id'] + '.txt')))
+
+
+def test_manifest_indices_inferred_tags_and_ignored_classes(small_root, tmp_path):
+    label_path = osp.join(small_root, SENSOR, 'training', 'label_2', '00000.txt')
+    with open(label_path) as f:
+        lines = f.read().splitlines()
+    truck = 'truck 0.00 0 -1.50 100 500 300 700 3.0 2.5 8.0 -3.0 1.7 30.0 -1.57'
+    manifest = str(tmp_path / 'm.jsonl')
+    with open(manifest, 'w') as f:
+        f.write(json.dumps(dict(frame='00000', prompt='The truck 30 m away and the car.',
+                                objects=[truck, 0])) + '\n\n')
+        f.write(json.dumps(dict(frame=0, prompt='the cars', objects=list(range(len(lines))),
+                                tags=[])) + '\n')
+    result = convert_split(small_root, SENSOR, ['00000', '00001'], read_manifest(manifest))
+    assert [d['prompt_id'] for d in result.data_list] == ['00000_0', '00000_1']
+    assert result.frames_without_prompts == ['00001']
+    first, second = result.data_list
+    assert first['prompt_tags'] == ['depth']  # inferred by the keyword rule
+    assert second['prompt_tags'] == []
+    assert [i['name'] for i in first['instances']][0] == 'truck'
+    assert first['instances'][0]['bbox_label'] == -1  # kept as ignored
+    assert result.ignored_instances == 1
+    assert len(second['instances']) == len(lines)
+
+
+def test_configured_classes_and_image_shape(small_root, tmp_path):
+    from PIL import Image
+    img_dir = osp.join(small_root, SENSOR, 'training', 'image_2')
+    os.makedirs(img_dir)
+    Image.new('RGB', (64, 32)).save(osp.join(img_dir, '00000.png'))
+    frames = ['00000']
+    result = convert_split(small_root, SENSOR, frames, read_manifest(
+        osp.join(small_root, 'prompts.jsonl')), classes=('Car',))
+    cam = result.data_list[0]['images']['CAM2']
+    assert cam['img_path'] == f'{SENSOR}/training/image_2/00000.png'
+    assert (cam['height'], cam['width']) == (32, 64)
+    for info in result.data_list:
+        for inst in info['instances']:
+            assert inst['bbox_label'] == (0 if inst['name'] == 'Car' else -1)
+
+
+def test_missing_split_file_is_skipped(small_root, tmp_path):
+    os.remove(osp.join(small_root, 'ImageSets', 'test.txt'))
+    written = create_info_files(small_root, SENSOR, str(tmp_path / 'out'))
+    assert set(written) == {'train', 'val'}
+    assert not osp.exists(tmp_path / 'out' / 'talk2radar_infos_test.pkl')
+
+
+def test_lidar_sensor(small_root, tmp_path):
+    """A LiDAR folder: 4 features per point, same labels and prompts."""
+    src = osp.join(small_root, SENSOR, 'training')
+    dst = osp.join(small_root, 'lidar', 'training')
+    for kind in ('calib', 'label_2', 'prompt'):
+        shutil.copytree(osp.join(src, kind), osp.join(dst, kind))
+    os.makedirs(osp.join(dst, 'velodyne'))
+    for name in os.listdir(osp.join(src, 'velodyne')):
+        pts = np.fromfile(osp.join(src, 'velodyne', name), dtype=np.float32).reshape(-1, 7)
+        pts[:, :4].tofile(osp.join(dst, 'velodyne', name))
+    written = create_info_files(small_root, 'lidar', str(tmp_path / 'out'))
+    info = mmengine.load(written['train'])['data_list'][0]
+    assert info['lidar_points']['num_pts_feats'] == 4
+    assert info['lidar_points']['lidar_path'].startswith('lidar/training/velodyne/')

@@ -1,0 +1,171 @@
+"""The synthetic Talk2Radar generator: layout, determinism, calibration and radar physics."""
+import json
+import math
+import os
+import os.path as osp
+
+import numpy as np
+import pytest
+
+from t2r_plugin.datasets.errors import Talk2RadarDataError
+from t2r_plugin.datasets.prompts import infer_prompt_tags
+from t2r_plugin.datasets.synthetic import (CAMERA_INTRINSICS, CLASS_SPECS, SCAN_PERIOD,
+                                           generate_dataset, synthesize_frame)
+from t2r_plugin.datasets.vod_io import (parse_label_line, read_calib, read_labels,
+                                        read_points, read_prompt, read_split)
+
+SENSOR = 'radar_5frames'
+
+
+def _files(root):
+    out = {}
+    for dirpath, _, names in os.walk(root):
+        for name in names:
+            path = osp.join(dirpath, name)
+            with open(path, 'rb') as f:
+                out[osp.relpath(path, root)] = f.read()
+    return out
+
+
+def test_layout_and_manifest(synth_root, synth_meta, frame_dir):
+    ids = [f'{i:05d}' for i in range(synth_meta['frames'])]
+    for kind, ext in (('velodyne', '.bin'), ('calib', '.txt'), ('label_2', '.txt'),
+                      ('prompt', '.txt')):
+        assert sorted(os.listdir(frame_dir(synth_root, kind))) == [i + ext for i in ids]
+    splits = {s: read_split(osp.join(synth_root, 'ImageSets', f'{s}.txt'))
+              for s in ('train', 'val', 'test')}
+    assert all(splits.values())
+    assert sorted(sum(splits.values(), [])) == ids  # disjoint and complete
+    with open(osp.join(synth_root, 'prompts.jsonl')) as f:
+        entries = [json.loads(line) for line in f]
+    assert len(entries) >= 2 * synth_meta['frames']  # several prompts per frame
+    for e in entries:
+        assert set(e) == {'frame', 'prompt', 'objects', 'tags'}
+        assert e['objects'] and e['tags'] == infer_prompt_tags(e['prompt'])
+        for line in e['objects']:
+            assert len(line.split()) == 16
+            parse_label_line(line, 'manifest')
+    # prompt/ and label_2/ hold each frame's first manifest prompt and its referents.
+    first = {}
+    for e in entries:
+        first.setdefault(e['frame'], e)
+    for fid, e in first.items():
+        assert read_prompt(osp.join(frame_dir(synth_root, 'prompt'), fid + '.txt')) == e['prompt']
+        with open(osp.join(frame_dir(synth_root, 'label_2'), fid + '.txt')) as f:
+            assert f.read().splitlines() == e['objects']
+
+
+def test_deterministic_for_a_seed(tmp_path):
+    a = generate_dataset(str(tmp_path / 'a'), 3, seed=9)
+    generate_dataset(str(tmp_path / 'b'), 3, seed=9)
+    generate_dataset(str(tmp_path / 'c'), 3, seed=10)
+    json.dumps(a)  # JSON-serialisable summary
+    fa, fb, fc = (_files(str(tmp_path / k)) for k in 'abc')
+    assert fa == fb
+    assert fa != fc
+    assert a['frames'] == 3 and a['prompts'] == sum(1 for _ in open(a['manifest']))
+    # A single frame is rebuilt identically on its own.
+    frame = synthesize_frame(1, seed=9)
+    bin_path = osp.join(str(tmp_path / 'a'), SENSOR, 'training', 'velodyne', '00001.bin')
+    np.testing.assert_array_equal(read_points(bin_path, 7), frame.points)
+
+
+@pytest.mark.parametrize('sensor, scans', [('radar', 1), ('radar_3_scans', 3),
+                                           ('radar_5_scans', 5)])
+def test_scan_accumulation(tmp_path, sensor, scans):
+    generate_dataset(str(tmp_path), 2, seed=1, sensor=sensor)
+    pts = read_points(osp.join(str(tmp_path), sensor, 'training', 'velodyne', '00000.bin'), 7)
+    assert pts.dtype == np.float32 and pts.shape[1] == 7
+    assert set(np.unique(pts[:, 6]).tolist()) == set(float(-k) for k in range(scans))
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(Talk2RadarDataError, match='radar only'):
+        generate_dataset(str(tmp_path), 2, sensor='lidar')
+    with pytest.raises(Talk2RadarDataError, match='num_frames'):
+        generate_dataset(str(tmp_path), 0)
+
+
+def test_labels_follow_kitti_geometry(synth_root, synth_meta, frame_dir):
+    """Camera-frame label lines agree with an independent KITTI projection of their box."""
+    fx, fy, cx, cy = CAMERA_INTRINSICS
+    for fid in ('00000', '00001', '00002', '00003'):
+        calib = read_calib(osp.join(frame_dir(synth_root, 'calib'), fid + '.txt'))
+        np.testing.assert_allclose(calib['P2'][:, :3], [[fx, 0, cx], [0, fy, cy], [0, 0, 1]])
+        frame = synthesize_frame(int(fid), seed=synth_meta['seed'])
+        for obj in frame.labels:
+            h, w, length = obj.dimensions
+            x, y, z = obj.location
+            ry = obj.rotation_y
+            # KITTI box corners: bottom centre, yaw about camera y.
+            xs = np.array([1, 1, -1, -1, 1, 1, -1, -1]) * length / 2
+            ys = np.array([0, 0, 0, 0, -1, -1, -1, -1]) * h
+            zs = np.array([1, -1, -1, 1, 1, -1, -1, 1]) * w / 2
+            c, s = math.cos(ry), math.sin(ry)
+            corners = np.stack([c * xs + s * zs + x, ys + y, -s * xs + c * zs + z])
+            uv = calib['P2'] @ np.vstack([corners, np.ones(8)])
+            uv = uv[:2] / uv[2]
+            box = [max(uv[0].min(), 0), max(uv[1].min(), 0),
+                   min(uv[0].max(), 1935), min(uv[1].max(), 1215)]
+            # Within a few pixels: the label box is the projection of the radar-frame box
+            # (the sub-degree radar/camera tilt is not representable in a KITTI box).
+            np.testing.assert_allclose(obj.bbox, box, atol=6.0)
+            assert 0.0 <= obj.truncated <= 1.0 and obj.occluded in (0, 1, 2)
+            alpha = (ry - math.atan2(x, z) + math.pi) % (2 * math.pi) - math.pi
+            assert abs(obj.alpha - alpha) < 1e-3
+            assert z > 0 and 0 <= box[0] < box[2] and 0 <= box[1] < box[3]
+
+
+def test_radar_physics():
+    """Doppler, scan displacement, field of view and class statistics."""
+    counts = {c: [] for c in CLASS_SPECS}
+    rcs = {c: [] for c in CLASS_SPECS}
+    for index in range(80):
+        frame = synthesize_frame(index, seed=2)
+        pts = frame.points.astype(np.float64)
+        ego = frame.ego_speed
+        scan = -pts[:, 6]
+        sensor_x = -ego * SCAN_PERIOD * scan
+        rel = pts[:, :3].copy()
+        rel[:, 0] -= sensor_x
+        unit = rel / np.linalg.norm(rel, axis=1, keepdims=True)
+        # v_r is the radial velocity relative to the moving ego: v_r_comp - ego * cos.
+        np.testing.assert_allclose(pts[:, 4], pts[:, 5] - ego * unit[:, 0], atol=1e-3)
+        clutter = frame.point_owner < 0
+        azimuth = np.degrees(np.arctan2(pts[:, 1], pts[:, 0]))
+        assert np.all(np.abs(azimuth) <= 60.5) and np.all(pts[:, 0] > 0)
+        for i, obj in enumerate(frame.objects):
+            own = frame.point_owner == i
+            counts[obj.category].append(int(own.sum()))
+            rcs[obj.category].extend(pts[own, 3].tolist())
+            assert abs(math.degrees(math.atan2(obj.center[1], obj.center[0]))) <= 28.5
+            assert 3.0 <= obj.center[0] <= 48.0
+            # v_r_compensated = radial component of the ground velocity (+ Doppler noise).
+            vel = np.asarray(obj.velocity)
+            radial = unit[own, 0] * vel[0] + unit[own, 1] * vel[1]
+            spread = 0.05 + (CLASS_SPECS[obj.category]['doppler'] if np.hypot(*vel) > 0.1
+                             else 0.0)
+            assert np.all(np.abs(pts[own, 5] - radial) < 6 * spread + 1e-3)
+            # Earlier scans sit where the object was: mean offset = -v * k * dt.
+            for k in range(1, frame.num_scans):
+                sel = own & (scan == k)
+                if sel.sum() >= 3 and np.hypot(*vel) > 3:
+                    cur = own & (scan == 0)
+                    if cur.sum() >= 3:
+                        shift = pts[sel, :2].mean(0) - pts[cur, :2].mean(0)
+                        expect = -vel * k * SCAN_PERIOD
+                        assert np.linalg.norm(shift - expect) < 0.6 * max(obj.size[:2])
+        # Static clutter has no ground speed; ghosts (few) do.
+        assert np.median(np.abs(pts[clutter, 5])) < 0.2
+    means = {c: np.mean(v) for c, v in counts.items()}
+    # Paper (Table II, Radar5): Car 18.7, Cyclist 12.1, Pedestrian 7.4 points per object.
+    for cat, target in (('Car', 18.7), ('Cyclist', 12.1), ('Pedestrian', 7.4)):
+        assert 0.75 * target < means[cat] < 1.25 * target, (cat, means[cat])
+    assert np.mean(rcs['Car']) > np.mean(rcs['Cyclist']) > np.mean(rcs['Pedestrian'])
+
+
+def test_label_file_lines_are_well_formed(synth_root, frame_dir):
+    for fid in ('00000', '00005'):
+        for obj in read_labels(osp.join(frame_dir(synth_root, 'label_2'), fid + '.txt')):
+            assert obj.name in ('Car', 'Pedestrian', 'Cyclist')
+            assert obj.score == 1.0
