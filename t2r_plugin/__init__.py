@@ -10,6 +10,6 @@ from t2r_plugin import compat as _compat
 
 _compat.apply_all()
 
-from t2r_plugin import datasets, evaluation, models  # noqa: E402,F401  (registration)
+from t2r_plugin import datasets, evaluation, models, visualization  # noqa: E402,F401
 
-__all__ = ['__version__', 'datasets', 'evaluation', 'models']
+__all__ = ['__version__', 'datasets', 'evaluation', 'models', 'visualization']

@@ -1,0 +1,71 @@
+"""BEV pictures put things where the driver sees them and reach files through mmdet3d's API."""
+import numpy as np
+import pytest
+import torch
+from mmdet3d.registry import VISUALIZERS
+from mmdet3d.structures import Det3DDataSample, LiDARInstance3DBoxes
+from mmengine.structures import InstanceData
+
+import t2r_plugin  # noqa: F401
+from t2r_plugin.visualization.bev import GT_COLOUR, PRED_COLOUR, render_bev
+
+
+def colour_mask(image: np.ndarray, hex_colour: str, tol: int = 40) -> np.ndarray:
+    rgb = np.array([int(hex_colour[i:i + 2], 16) for i in (1, 3, 5)])
+    return np.abs(image.astype(int) - rgb).sum(-1) < tol
+
+
+def radar_points(n=200, seed=0):
+    rng = np.random.default_rng(seed)
+    pts = np.zeros((n, 7), np.float32)
+    pts[:, 0] = rng.uniform(1, 50, n)
+    pts[:, 1] = rng.uniform(-25, 25, n)
+    pts[:, 5] = rng.normal(0, 3, n)
+    return pts
+
+
+@pytest.mark.parametrize('y, side', [(12.0, 'left'), (-12.0, 'right')])
+def test_box_drawn_on_the_drivers_side(y, side):
+    image = render_bev(radar_points(), 'the car on the ' + side,
+                       gt_boxes=[[20.0, y, -1.0, 4.0, 1.8, 1.5, 0.0]], gt_labels=[2])
+    rows, cols = np.nonzero(colour_mask(image, GT_COLOUR))
+    assert len(cols) > 50
+    box_col = np.median(cols)
+    centre = image.shape[1] / 2
+    assert (box_col < centre) if side == 'left' else (box_col > centre)
+
+
+def test_predictions_below_score_threshold_are_not_drawn():
+    pts = radar_points()
+    box = [[20.0, 0.0, -1.0, 4.0, 1.8, 1.5, 0.0]]
+    shown = render_bev(pts, 'p', pred_boxes=box, pred_scores=[0.6], pred_labels=[2],
+                       score_thr=0.5)
+    hidden = render_bev(pts, 'p', pred_boxes=box, pred_scores=[0.4], pred_labels=[2],
+                        score_thr=0.5)
+    assert colour_mask(shown, PRED_COLOUR).sum() > colour_mask(hidden, PRED_COLOUR).sum() + 50
+
+
+def test_empty_points_and_lidar_width_render(tmp_path):
+    out = tmp_path / 'empty.png'
+    image = render_bev(np.zeros((0, 7), np.float32), 'nothing here', out_file=str(out))
+    assert image.ndim == 3 and out.stat().st_size > 0
+    lidar = np.random.default_rng(0).uniform(0, 20, (100, 4)).astype(np.float32)
+    assert render_bev(lidar, 'lidar', colour_dim=5).shape == image.shape
+
+
+def test_visualizer_registered_and_writes_file(tmp_path):
+    vis = VISUALIZERS.build(dict(type='Talk2RadarBEVVisualizer', name='t2r_bev_test',
+                                 save_dir=str(tmp_path)))
+    vis.dataset_meta = dict(classes=('Pedestrian', 'Cyclist', 'Car'))
+    sample = Det3DDataSample(metainfo=dict(prompt='the car ahead'))
+    pred = InstanceData()
+    pred.bboxes_3d = LiDARInstance3DBoxes(torch.tensor([[20.0, 0, -1, 4, 1.8, 1.5, 0]]))
+    pred.scores_3d = torch.tensor([0.9])
+    pred.labels_3d = torch.tensor([2])
+    sample.pred_instances_3d = pred
+    out = tmp_path / 'sample.png'
+    vis.add_datasample('val sample', dict(points=radar_points()), sample,
+                       out_file=str(out), pred_score_thr=0.1)
+    assert out.stat().st_size > 1000
+    with pytest.raises(ValueError, match='points'):
+        vis.add_datasample('val sample', {}, sample)
