@@ -42,14 +42,14 @@ def _draw_boxes(ax, boxes: LiDARInstance3DBoxes, colour: str, labels: Sequence[s
     for foot, centre, yaw, length, text in zip(_footprints(boxes), centres, yaws, lengths,
                                                labels):
         closed = np.vstack([foot, foot[:1]])
-        ax.plot(-closed[:, 1], closed[:, 0], color=colour, lw=1.6, ls=linestyle)
+        ax.plot(-closed[:, 1], closed[:, 0], color=colour, lw=1.6, ls=linestyle, clip_on=True)
         # heading: from the centre to the middle of the front face
         front = centre + 0.5 * length * np.array([np.cos(yaw), np.sin(yaw)])
         ax.plot([-centre[1], -front[1]], [centre[0], front[0]], color=colour, lw=1.6)
         if text:  # ground truth labelled below its box, predictions above
             ax.text(-foot[:, 1].min(), foot[:, 0].max() + 0.4 if text_above
                     else foot[:, 0].min() - 0.4, text, color=colour, fontsize=7, ha='left',
-                    va='bottom' if text_above else 'top')
+                    va='bottom' if text_above else 'top', clip_on=True)
 
 
 def render_bev(points: np.ndarray,
@@ -101,7 +101,7 @@ def render_bev(points: np.ndarray,
     for r in range(10, int(np.hypot(max(abs(x0), abs(x1)), max(abs(y0), abs(y1)))) + 1, 10):
         ax.plot(-r * np.sin(angles), r * np.cos(angles), color='#bbbbbb', lw=0.6, zorder=0)
         if x0 <= r <= x1:
-            ax.text(0.3, r, f'{r} m', color='#888888', fontsize=7, va='bottom')
+            ax.text(0.3, r, f'{r} m', color='#888888', fontsize=7, va='bottom', clip_on=True)
 
     if len(points):
         if colour_dim is not None and points.shape[1] > colour_dim:

@@ -1,0 +1,193 @@
+"""The demo pipeline behind ``t2r demo``: synthetic data → two trained detectors → metrics → pictures.
+
+On the embedded default (no data, no network) it
+
+1. writes a synthetic Talk2Radar set (``t2r synth``) and converts it (``t2r create-data``);
+2. trains the demo-size T-RadarNet (``configs/demo/t-radarnet_demo_radar5.py``) with mmengine's
+   Runner, and the same detector without text (its stock CenterPoint) for the same budget;
+3. evaluates both on the validation prompts with ``Talk2RadarMetric``;
+4. renders BEV pictures of several validation prompts with the trained T-RadarNet;
+5. prints where everything is and the EAA / DCA mAP of both models.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import os.path as osp
+import time
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import mmengine
+from mmengine.config import Config, ConfigDict
+
+DEMO_CONFIG = 'configs/demo/t-radarnet_demo_radar5.py'
+SENSOR = 'radar_5frames'
+#: (frames, iterations, validation samples) of the two sizes; the default fits 15 minutes on
+#: 2 CPU cores, ``--quick`` about one minute.
+SIZES = {'default': (600, 400, None), 'quick': (20, 6, 12)}
+KEY_FIGURES = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11', 'EAA/mAOS_R11', 'DCA/mAOS_R11')
+
+
+def repo_file(rel: str) -> Path:
+    """A file of the source checkout (configs/ is not part of the Python package)."""
+    path = Path(__file__).resolve().parents[1] / rel
+    if not path.is_file():
+        raise FileNotFoundError(f'{path} not found: `t2r demo` runs from a source checkout of '
+                                f't2r-plugin installed with `pip install -e .` (make setup)')
+    return path
+
+
+def text_blind(model_cfg: ConfigDict) -> ConfigDict:
+    """The stock detector under a ``TextConditioned3DDetector`` config: same parts, no text."""
+    cfg = copy.deepcopy(model_cfg)
+    if cfg.get('type') != 'TextConditioned3DDetector':
+        return cfg
+    cfg['type'] = cfg.pop('detector_type')
+    for key in ('text_encoder', 'fusion', 'prompt_key'):
+        cfg.pop(key, None)
+    return cfg
+
+
+def demo_config(data_root: str, work_dir: str, iters: int, with_text: bool, seed: int = 0,
+                val_samples: Optional[int] = None) -> Config:
+    """The demo config pointed at ``data_root`` and sized to ``iters`` iterations."""
+    cfg = Config.fromfile(str(repo_file(DEMO_CONFIG)))
+    info_dir = f'{SENSOR}/'
+    for split, loader in (('train', 'train_dataloader'), ('val', 'val_dataloader'),
+                          ('test', 'test_dataloader')):
+        cfg[loader].dataset.data_root = data_root
+        cfg[loader].dataset.ann_file = f'{info_dir}talk2radar_infos_{split}.pkl'
+    if val_samples:
+        cfg.val_dataloader.dataset.indices = val_samples
+    cfg.val_evaluator.ann_file = osp.join(data_root, info_dir, 'talk2radar_infos_val.pkl')
+    cfg.test_evaluator.ann_file = osp.join(data_root, info_dir, 'talk2radar_infos_test.pkl')
+    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=iters, val_interval=iters + 1)
+    warmup = min(20, max(1, iters // 5))
+    cfg.param_scheduler = [
+        dict(type='LinearLR', start_factor=0.1, by_epoch=False, begin=0, end=warmup),
+        dict(type='CosineAnnealingLR', by_epoch=False, begin=warmup, end=iters,
+             T_max=max(1, iters - warmup), eta_min=2e-5)]
+    cfg.default_hooks.checkpoint = dict(type='CheckpointHook', by_epoch=False, interval=iters,
+                                        max_keep_ckpts=1)
+    cfg.default_hooks.logger = dict(type='LoggerHook', interval=max(1, min(20, iters // 10)))
+    cfg.randomness = dict(seed=seed)
+    cfg.work_dir = work_dir
+    if not with_text:
+        cfg.model = text_blind(cfg.model)
+    return cfg
+
+
+def train_and_evaluate(cfg: Config) -> Dict[str, float]:
+    """Train with mmengine's Runner, save the last checkpoint, evaluate on the val split."""
+    from mmengine.runner import Runner
+
+    runner = Runner.from_cfg(cfg)
+    runner.train()
+    metrics = runner.val()
+    return {k: float(v) for k, v in metrics.items()}
+
+
+def render_validation_pictures(cfg: Config, checkpoint: str, out_dir: str, frames: int = 2,
+                               score_thr: float = 0.3) -> List[str]:
+    """BEV pictures of every prompt of the first ``frames`` validation frames."""
+    from t2r_plugin.apis import Talk2RadarInferencer
+    from t2r_plugin.datasets.talk2radar import Talk2RadarDataset  # noqa: F401
+    from mmdet3d.registry import DATASETS
+    from t2r_plugin.visualization import render_bev
+
+    os.makedirs(out_dir, exist_ok=True)
+    inferencer = Talk2RadarInferencer(cfg, checkpoint)
+    dataset_cfg = copy.deepcopy(cfg.val_dataloader.dataset)
+    dataset_cfg.pop('indices', None)
+    dataset = DATASETS.build(dataset_cfg)
+    by_frame: Dict[str, List[int]] = {}
+    for i in range(len(dataset)):
+        by_frame.setdefault(dataset.get_data_info(i)['frame_id'], []).append(i)
+    written = []
+    for frame_id in list(by_frame)[:frames]:
+        indices = by_frame[frame_id]
+        infos = [dataset.get_data_info(i) for i in indices]
+        prompts = [info['prompt'] for info in infos]
+        points = inferencer.load_points(infos[0]['lidar_points']['lidar_path'])
+        results = inferencer(points, prompts, score_thr=score_thr)
+        for idx, info, res in zip(indices, infos, results):
+            ann = dataset[idx]['data_samples'].eval_ann_info
+            out = osp.join(out_dir, f"{info['prompt_id']}.png")
+            render_bev(points, res['prompt'], gt_boxes=ann['gt_bboxes_3d'],
+                       gt_labels=list(ann['gt_labels_3d']), pred_boxes=res['bboxes_3d'],
+                       pred_scores=res['scores_3d'], pred_labels=res['labels_3d'],
+                       class_names=inferencer.class_names, out_file=out)
+            written.append(out)
+    return written
+
+
+def run_demo(out: str = 'outputs/demo', frames: Optional[int] = None,
+             iters: Optional[int] = None, quick: bool = False, seed: int = 0) -> dict:
+    """Run the whole demo; returns (and writes to ``out/summary.json``) the summary."""
+    from t2r_plugin.datasets.converter import create_info_files
+    from t2r_plugin.datasets.synthetic import generate_dataset
+
+    start = time.time()
+    default_frames, default_iters, val_samples = SIZES['quick' if quick else 'default']
+    frames = frames or default_frames
+    iters = iters or default_iters
+    out = osp.abspath(out)
+    data_root = osp.join(out, 'data')
+    mmengine.mkdir_or_exist(out)
+
+    print(f'[t2r demo] writing {frames} synthetic frames to {data_root}', flush=True)
+    synth = generate_dataset(data_root, num_frames=frames, seed=seed, sensor=SENSOR)
+    create_info_files(data_root, sensor=SENSOR, out_dir=osp.join(data_root, SENSOR))
+
+    runs = {}
+    for name, with_text in (('t-radarnet', True), ('text-blind', False)):
+        print(f'[t2r demo] training {name} for {iters} iterations', flush=True)
+        cfg = demo_config(data_root, osp.join(out, name), iters, with_text, seed, val_samples)
+        metrics = train_and_evaluate(cfg)
+        runs[name] = dict(config=cfg, metrics=metrics,
+                          checkpoint=osp.join(out, name, f'iter_{iters}.pth'))
+
+    print('[t2r demo] rendering BEV pictures of validation prompts', flush=True)
+    pictures = render_validation_pictures(runs['t-radarnet']['config'],
+                                          runs['t-radarnet']['checkpoint'],
+                                          osp.join(out, 'pictures'))
+    summary = dict(
+        out=out, data_root=data_root, frames=frames, iterations=iters,
+        prompts=synth.get('prompts'), seconds=round(time.time() - start, 1),
+        pictures=pictures,
+        models={name: dict(checkpoint=run['checkpoint'], metrics=run['metrics'])
+                for name, run in runs.items()})
+    with open(osp.join(out, 'summary.json'), 'w') as f:
+        json.dump(summary, f, indent=2)
+    print(format_summary(summary), flush=True)
+    return summary
+
+
+def _figure(metrics: Dict[str, float], key: str) -> str:
+    for k, v in metrics.items():
+        if k.endswith(key):
+            return f'{v:8.2f}'
+    return '       -'
+
+
+def format_summary(summary: dict) -> str:
+    lines = [
+        '',
+        f"t2r demo finished in {summary['seconds']:.0f} s: {summary['frames']} synthetic frames, "
+        f"{summary['iterations']} training iterations per model",
+        f"  outputs      {summary['out']}",
+        f"  data         {summary['data_root']}",
+        f"  summary      {osp.join(summary['out'], 'summary.json')}",
+        f"  pictures     {osp.join(summary['out'], 'pictures')} ({len(summary['pictures'])} PNG)",
+    ]
+    for name, model in summary['models'].items():
+        lines.append(f"  checkpoint   {model['checkpoint']}")
+    lines += ['', '  validation (3D AP, 11 recall points)   EAA mAP  DCA mAP  EAA mAOS DCA mAOS']
+    for name, model in summary['models'].items():
+        figures = ' '.join(_figure(model['metrics'], k) for k in KEY_FIGURES)
+        label = 'T-RadarNet (GGF, with the prompt)' if name == 't-radarnet' else \
+            'same detector without text'
+        lines.append(f'  {label:<38} {figures}')
+    return '\n'.join(lines)

@@ -1,0 +1,72 @@
+"""`t2r demo --quick` end to end, then `t2r infer` on its checkpoint (the README's main job)."""
+import json
+import os
+
+import pytest
+
+from t2r_plugin.apis import Talk2RadarInferencer
+from t2r_plugin.cli import main
+from t2r_plugin.demo import demo_config, text_blind
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope='module')
+def demo_out(tmp_path_factory):
+    out = tmp_path_factory.mktemp('demo')
+    assert main(['demo', '--quick', '--out', str(out)]) == 0
+    return out
+
+
+def test_demo_writes_checkpoints_metrics_and_pictures(demo_out):
+    summary = json.loads((demo_out / 'summary.json').read_text())
+    assert set(summary['models']) == {'t-radarnet', 'text-blind'}
+    for model in summary['models'].values():
+        assert os.path.isfile(model['checkpoint'])
+        metrics = model['metrics']
+        for area in ('EAA', 'DCA'):
+            value = metrics[f'Talk2Radar/{area}/mAP_3d_R11']
+            assert 0.0 <= value <= 100.0
+    assert len(summary['pictures']) >= 2
+    for png in summary['pictures']:
+        with open(png, 'rb') as f:
+            assert f.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_inferencer_answers_prompts_with_the_demo_checkpoint(demo_out, tmp_path):
+    summary = json.loads((demo_out / 'summary.json').read_text())
+    ckpt = summary['models']['t-radarnet']['checkpoint']
+    cfg_file = os.path.join(os.path.dirname(ckpt), 't-radarnet_demo_radar5.py')
+    assert os.path.isfile(cfg_file)  # the Runner's dump of the config it trained
+    data_root = summary['data_root']
+    velodyne = os.path.join(data_root, 'radar_5frames', 'training', 'velodyne')
+    points = os.path.join(velodyne, sorted(os.listdir(velodyne))[0])
+    calib = points.replace('velodyne', 'calib').replace('.bin', '.txt')
+
+    prompts = ['the car on the left', 'the pedestrian on the right moving away',
+               'cyclists 10 to 20 m ahead']
+    inferencer = Talk2RadarInferencer(cfg_file, ckpt)
+    results = inferencer(points, prompts, calib=calib)
+    assert [r['prompt'] for r in results] == prompts
+    singles = [inferencer(points, p)[0] for p in prompts]
+    for together, alone in zip(results, singles):
+        assert together['scores_3d'] == pytest.approx(alone['scores_3d'], abs=1e-5)
+
+    out_json, out_png = tmp_path / 'res.json', tmp_path / 'bev.png'
+    args = ['infer', cfg_file, ckpt, '--points', points, '--calib', calib,
+            '--json', str(out_json), '--show', str(out_png)]
+    for p in prompts:
+        args += ['--prompt', p]
+    assert main(args) == 0
+    saved = json.loads(out_json.read_text())
+    assert [r['prompt'] for r in saved] == prompts and 'kitti_lines' in saved[0]
+    assert out_png.stat().st_size > 0 and (tmp_path / 'bev_1.png').is_file()
+
+
+def test_text_blind_twin_has_the_same_parts_without_text(tmp_path):
+    cfg = demo_config(str(tmp_path), str(tmp_path / 'w'), iters=2, with_text=True)
+    blind = text_blind(cfg.model)
+    assert blind.type == cfg.model.detector_type
+    assert 'text_encoder' not in blind and 'fusion' not in blind
+    for key in ('pts_backbone', 'pts_neck', 'pts_bbox_head'):
+        assert blind[key] == cfg.model[key]
