@@ -35,21 +35,34 @@ def _footprints(boxes: LiDARInstance3DBoxes) -> np.ndarray:
 
 
 def _draw_boxes(ax, boxes: LiDARInstance3DBoxes, colour: str, labels: Sequence[str],
-                linestyle: str = '-', text_above: bool = True) -> None:
+                extent: Sequence[float], linestyle: str = '-', text_above: bool = True) -> int:
+    """Draw footprints, headings and labels of the boxes whose centre lies in ``extent``.
+
+    Returns:
+        int: how many boxes were left out (centre outside the picture or not finite); far-off
+        or degenerate boxes of an untrained model would otherwise overflow the rasterizer.
+    """
+    x0, y0, x1, y1 = extent
     centres = boxes.gravity_center[:, :2].cpu().numpy()
     yaws = boxes.yaw.cpu().numpy()
-    lengths = boxes.dims[:, 0].cpu().numpy()
-    for foot, centre, yaw, length, text in zip(_footprints(boxes), centres, yaws, lengths,
-                                               labels):
+    dims = boxes.dims.cpu().numpy()
+    inside = (np.isfinite(centres).all(1) & np.isfinite(dims).all(1) & np.isfinite(yaws)
+              & (centres[:, 0] >= x0) & (centres[:, 0] <= x1)
+              & (centres[:, 1] >= y0) & (centres[:, 1] <= y1))
+    feet = _footprints(boxes)
+    for i in np.nonzero(inside)[0]:
+        foot, centre, yaw, length, text = feet[i], centres[i], yaws[i], dims[i, 0], labels[i]
         closed = np.vstack([foot, foot[:1]])
         ax.plot(-closed[:, 1], closed[:, 0], color=colour, lw=1.6, ls=linestyle, clip_on=True)
         # heading: from the centre to the middle of the front face
         front = centre + 0.5 * length * np.array([np.cos(yaw), np.sin(yaw)])
-        ax.plot([-centre[1], -front[1]], [centre[0], front[0]], color=colour, lw=1.6)
-        if text:  # ground truth labelled below its box, predictions above
-            ax.text(-foot[:, 1].min(), foot[:, 0].max() + 0.4 if text_above
-                    else foot[:, 0].min() - 0.4, text, color=colour, fontsize=7, ha='left',
-                    va='bottom' if text_above else 'top', clip_on=True)
+        ax.plot([-centre[1], -front[1]], [centre[0], front[0]], color=colour, lw=1.6,
+                clip_on=True)
+        if text:  # ground truth labelled below its centre, predictions above
+            ax.text(-centre[1], centre[0] + (1.5 if text_above else -1.5), text, color=colour,
+                    fontsize=7, ha='center', va='bottom' if text_above else 'top',
+                    clip_on=True)
+    return int((~inside).sum())
 
 
 def render_bev(points: np.ndarray,
@@ -122,7 +135,7 @@ def render_bev(points: np.ndarray,
     gt = _as_boxes(gt_boxes)
     if gt is not None and len(gt):
         labels = [name(label) for label in gt_labels] if gt_labels is not None else [''] * len(gt)
-        _draw_boxes(ax, gt, GT_COLOUR, labels, text_above=False)
+        _draw_boxes(ax, gt, GT_COLOUR, labels, (x0, y0, x1, y1), text_above=False)
     pred = _as_boxes(pred_boxes)
     if pred is not None and len(pred):
         scores = np.ones(len(pred)) if pred_scores is None else np.asarray(pred_scores)
@@ -131,7 +144,7 @@ def render_bev(points: np.ndarray,
         labels = [name(label) if pred_labels is not None else '' for label in
                   (np.asarray(pred_labels)[keep] if pred_labels is not None else scores[keep])]
         texts = [f'{label} {score:.2f}'.strip() for label, score in zip(labels, scores[keep])]
-        _draw_boxes(ax, pred, PRED_COLOUR, texts, linestyle='--')
+        _draw_boxes(ax, pred, PRED_COLOUR, texts, (x0, y0, x1, y1), linestyle='--')
 
     ax.plot([], [], color=GT_COLOUR, label='ground truth')
     ax.plot([], [], color=PRED_COLOUR, ls='--', label='prediction')

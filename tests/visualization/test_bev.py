@@ -69,3 +69,12 @@ def test_visualizer_registered_and_writes_file(tmp_path):
     assert out.stat().st_size > 1000
     with pytest.raises(ValueError, match='points'):
         vis.add_datasample('val sample', {}, sample)
+
+
+def test_far_off_and_degenerate_boxes_are_left_out():
+    # an untrained model's boxes: far outside the picture, huge, or not finite
+    boxes = [[5e6, -3e6, 0, 4, 2, 1.5, 0], [20, 0, -1, 1e5, 1e5, 1.5, 0.3],
+             [np.nan, 0, 0, 1, 1, 1, 0], [20, 5, -1, 4, 1.8, 1.5, 0]]
+    image = render_bev(radar_points(), 'p', pred_boxes=boxes, pred_scores=[0.9] * 4,
+                       pred_labels=[2] * 4)
+    assert colour_mask(image, PRED_COLOUR).sum() > 50
