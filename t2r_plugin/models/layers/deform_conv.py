@@ -1,0 +1,178 @@
+"""mmcv's ``DCN`` / ``DCNv2`` conv layers computed with pure-PyTorch sampling.
+
+CenterPoint's ``DCNSeparateHead`` builds its feature-adaptation layers with
+``build_conv_layer(dcn_config)``. mmcv's ``'DCN'`` (``DeformConv2dPack``) and
+``'DCNv2'`` (``ModulatedDeformConv2dPack``) run an im2col kernel that is very
+slow on CPU (benchmarks/head_dcn.py). The two layers here are drop-in
+replacements registered as ``'DCNTorch'`` and ``'DCNv2Torch'``:
+
+* they subclass mmcv's layers, so constructor arguments, parameter names and
+  shapes (``weight``, ``bias`` for v2, ``conv_offset.{weight,bias}``), the
+  random-number use of the constructor, ``init_weights``/``init_offset``, the
+  state-dict version and its key upgrade, and ``isinstance`` checks are
+  exactly mmcv's; state dicts load in both directions;
+* only ``forward`` differs: the sampling is
+  :func:`t2r_plugin.models.necks.dcnv3.deform_sample` (``F.grid_sample``) and
+  the weights are applied as one batched matmul, which gives mmcv's result
+  and gradients (tests/models/test_deform_conv_layers.py).
+
+Semantics follow mmcv exactly: ``groups`` are convolution groups (``weight``
+is ``(Cout, Cin // groups, kh, kw)``), ``deform_groups`` are offset groups
+(channel blocks of ``Cin // deform_groups`` share one offset field); the
+offset map is ``(B, deform_groups * kh * kw * 2, Ho, Wo)`` with channel
+``(g * K + k) * 2`` the row and ``+ 1`` the column offset of kernel point
+``k`` (row-major) in pixels. ``DCNv2Torch`` splits ``conv_offset``'s output
+like mmcv: the first two thirds are the offsets, the last third the
+sigmoid-squashed modulation.
+
+Note for ``DCNSeparateHead``: its ``init_cfg`` is ``Kaiming`` on every
+``Conv2d``, which reaches ``conv_offset`` too. mmcv's ``DCN`` has no
+``init_weights`` of its own, so after ``head.init_weights()`` its offsets are
+Kaiming-initialised, not zero; ``DCNv2`` re-zeroes them in its
+``init_weights``. Both layers here inherit that behaviour unchanged.
+"""
+from typing import Sequence, Tuple, Union
+
+import torch
+from mmcv.ops import DeformConv2dPack, ModulatedDeformConv2dPack
+from mmengine.registry import MODELS
+from torch import Tensor
+
+from ..necks.dcnv3 import deform_sample, modulated_deform_conv2d_pytorch
+
+__all__ = ['DCNTorch', 'DCNv2Torch', 'deform_conv2d_pytorch']
+
+IntPair = Union[int, Sequence[int]]
+
+
+def _as_pair(value: IntPair) -> Tuple[int, int]:
+    if isinstance(value, int):
+        return value, value
+    first, second = value
+    return int(first), int(second)
+
+
+def deform_conv2d_pytorch(x: Tensor,
+                          offset: Tensor,
+                          weight: Tensor,
+                          stride: IntPair = 1,
+                          padding: IntPair = 0,
+                          dilation: IntPair = 1,
+                          groups: int = 1,
+                          deform_groups: int = 1) -> Tensor:
+    """DCNv1 (no modulation, no bias): mmcv's ``deform_conv2d`` maths.
+
+    Args:
+        x (Tensor): ``(B, Cin, H, W)``.
+        offset (Tensor): ``(B, deform_groups * kh * kw * 2, Ho, Wo)``, pixels.
+        weight (Tensor): ``(Cout, Cin // groups, kh, kw)``.
+        stride, padding, dilation: Of the regular kernel.
+        groups (int): Convolution groups.
+        deform_groups (int): Offset groups.
+
+    Returns:
+        Tensor: ``(B, Cout, Ho, Wo)``.
+    """
+    if x.dim() != 4:
+        raise ValueError(f'deform_conv2d_pytorch: input must be '
+                         f'(B, C, H, W), got {tuple(x.shape)}')
+    b, cin, h, w = x.shape
+    cout, kh, kw = weight.shape[0], weight.shape[2], weight.shape[3]
+    k = kh * kw
+    (sh, sw), (ph, pw) = _as_pair(stride), _as_pair(padding)
+    dh, dw = _as_pair(dilation)
+    ho = (h + 2 * ph - dh * (kh - 1) - 1) // sh + 1
+    wo = (w + 2 * pw - dw * (kw - 1) - 1) // sw + 1
+    want = (b, deform_groups * k * 2, ho, wo)
+    if ho < 1 or wo < 1 or tuple(offset.shape) != want:
+        raise ValueError(f'deform_conv2d_pytorch: offset must have shape '
+                         f'(B, deform_groups*K*2, Ho, Wo) = {want} for input '
+                         f'{tuple(x.shape)}, got {tuple(offset.shape)}')
+    if cin % deform_groups:
+        raise ValueError(f'deform_conv2d_pytorch: {cin} input channels '
+                         f'cannot be split into {deform_groups} deform_groups')
+    if weight.shape[1] * groups != cin or cout % groups:
+        raise ValueError(f'deform_conv2d_pytorch: weight '
+                         f'{tuple(weight.shape)} does not fit {cin} input '
+                         f'channels in {groups} groups')
+    # (B * dg, Cin / dg, K, HoWo); the dg channel blocks are contiguous, so
+    # this is (B, Cin, K, HoWo), i.e. im2col columns in weight's order.
+    samples = deform_sample(x, offset, (kh, kw), stride, padding, dilation,
+                            deform_groups)
+    cols = samples.reshape(b, groups, (cin // groups) * k, ho * wo)
+    out = torch.matmul(weight.reshape(groups, cout // groups, -1), cols)
+    return out.reshape(b, cout, ho, wo)
+
+
+def _check_deform_groups(layer: torch.nn.Module) -> None:
+    # mmcv does not check this; the sampling needs whole channel blocks.
+    if layer.in_channels % layer.deform_groups:
+        raise ValueError(f'{type(layer).__name__}: in_channels '
+                         f'{layer.in_channels} cannot be split into '
+                         f'deform_groups={layer.deform_groups}')
+
+
+def _check_input(layer: torch.nn.Module, x: Tensor) -> None:
+    if x.dim() != 4 or x.shape[1] != layer.in_channels:
+        raise ValueError(f'{type(layer).__name__}: input must be '
+                         f'(B, {layer.in_channels}, H, W), got '
+                         f'{tuple(x.shape)}')
+
+
+@MODELS.register_module('DCNTorch')
+class DCNTorch(DeformConv2dPack):
+    """``DCN`` (mmcv ``DeformConv2dPack``) with pure-PyTorch sampling.
+
+    Same arguments as mmcv's layer: ``in_channels, out_channels,
+    kernel_size, stride=1, padding=0, dilation=1, groups=1,
+    deform_groups=1, bias=False, im2col_step=32`` (``im2col_step`` only
+    tunes mmcv's kernel and is ignored here; ``bias=True`` is rejected as in
+    mmcv).
+
+    Shapes: input ``(B, in_channels, H, W)`` -> ``(B, out_channels, Ho, Wo)``
+    with ``Ho = (H + 2 p - d (k - 1) - 1) // s + 1``.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        _check_deform_groups(self)
+
+    def forward(self, x: Tensor) -> Tensor:  # type: ignore[override]
+        _check_input(self, x)
+        offset = self.conv_offset(x)
+        # As mmcv: under AMP the offsets decide the compute dtype.
+        x = x.type_as(offset)
+        return deform_conv2d_pytorch(x, offset, self.weight.type_as(x),
+                                     self.stride, self.padding,
+                                     self.dilation, self.groups,
+                                     self.deform_groups)
+
+
+@MODELS.register_module('DCNv2Torch')
+class DCNv2Torch(ModulatedDeformConv2dPack):
+    """``DCNv2`` (mmcv ``ModulatedDeformConv2dPack``), pure-PyTorch sampling.
+
+    Same arguments as mmcv's layer: ``in_channels, out_channels,
+    kernel_size, stride=1, padding=0, dilation=1, groups=1,
+    deform_groups=1, bias=True``.
+
+    Shapes: input ``(B, in_channels, H, W)`` -> ``(B, out_channels, Ho, Wo)``.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        _check_deform_groups(self)
+
+    def forward(self, x: Tensor) -> Tensor:  # type: ignore[override]
+        _check_input(self, x)
+        out = self.conv_offset(x)
+        o1, o2, mask = torch.chunk(out, 3, dim=1)
+        offset = torch.cat((o1, o2), dim=1)
+        mask = torch.sigmoid(mask)
+        x = x.type_as(offset)
+        bias = None if self.bias is None else self.bias.type_as(x)
+        return modulated_deform_conv2d_pytorch(x, offset, mask,
+                                               self.weight.type_as(x), bias,
+                                               self.stride, self.padding,
+                                               self.dilation, self.groups,
+                                               self.deform_groups)
