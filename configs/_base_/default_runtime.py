@@ -1,0 +1,30 @@
+# Runtime for Talk2Radar training: hooks, logging, distributed settings, seeding.
+#
+# `default_scope`, `custom_imports` and `visualizer` come from the dataset base configs
+# (configs/_base_/datasets/talk2radar-*.py); mmengine forbids the same key in two bases of one
+# config, so they are not repeated here.
+default_hooks = dict(
+    timer=dict(type='IterTimerHook'),
+    logger=dict(type='LoggerHook', interval=50),
+    param_scheduler=dict(type='ParamSchedulerHook'),
+    # One checkpoint per epoch (the last three kept) plus `last_checkpoint`, which
+    # `--resume` without a path reads. Only rank 0 writes checkpoints.
+    checkpoint=dict(type='CheckpointHook', interval=1, max_keep_ckpts=3, save_last=True),
+    sampler_seed=dict(type='DistSamplerSeedHook'),
+    visualization=dict(type='Det3DVisualizationHook'))
+
+env_cfg = dict(
+    cudnn_benchmark=False,
+    mp_cfg=dict(mp_start_method='fork', opencv_num_threads=0),
+    # gloo runs everywhere (CPU and GPU); on GPUs pass
+    # `--cfg-options env_cfg.dist_cfg.backend=nccl` for speed (docs/training.md).
+    dist_cfg=dict(backend='gloo'))
+
+log_processor = dict(type='LogProcessor', window_size=50, by_epoch=True)
+log_level = 'INFO'
+load_from = None
+resume = False
+
+# Same seed on every rank (diff_rank_seed=False) so that all ranks build identical models;
+# `deterministic=True` additionally makes torch refuse non-deterministic kernels.
+randomness = dict(seed=0, diff_rank_seed=False, deterministic=False)

@@ -1,0 +1,5 @@
+# T-RadarNet ablation (paper, ablation table, Radar5): fusion MHCA instead of GGF.
+_base_ = ['../t-radarnet_ggf-dfpn_4xb4-80e_talk2radar-radar5.py']
+
+model = dict(
+    fusion=dict(stage=dict(_delete_=True, type='CrossAttentionFusion', num_heads=8)))

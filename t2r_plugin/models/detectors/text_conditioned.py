@@ -1,0 +1,235 @@
+"""Text conditioning of any mmdet3d point-cloud detector, by config, without touching its code.
+
+``dict(type='TextConditioned3DDetector', detector_type='VoxelNet', text_encoder=..., fusion=...,
+**the stock detector's keys)`` builds a subclass of the registered ``detector_type`` (made once
+per base class) that
+
+* encodes ``data_sample.metainfo['prompt']`` of every sample with ``text_encoder``, in
+  ``loss``, ``predict`` and ``_forward``;
+* applies ``fusion`` to the multi-scale outputs of the point backbone (``backbone`` for
+  VoxelNet-style detectors, ``pts_backbone`` for MVX-style ones such as CenterPoint) before
+  the neck, through a forward hook on that backbone, so the detector's own ``extract_feat``
+  runs unchanged and its parameter names stay those of the stock model (stock checkpoints load).
+
+`TextConditionedMixin.predict_prompts` runs one frame with K prompts: voxelization, voxel
+encoder, middle encoder and backbone run once; fusion, neck and head run on a batch of K.
+"""
+from __future__ import annotations
+
+import contextlib
+from typing import Dict, Iterator, List, Optional, Sequence
+
+import torch
+from mmdet3d.models.detectors import Base3DDetector
+from mmdet3d.registry import MODELS
+from mmdet3d.structures import Det3DDataSample
+from torch import Tensor, nn
+
+from ..text_encoders import TextFeatures
+
+#: Attribute names of the point backbone, in the order they are looked for.
+BACKBONE_ATTRS = ('backbone', 'pts_backbone')
+
+
+class _TextContext:
+    """Prompt features of the batch being processed and, optionally, which BEV map each
+    prompt reads (``frame_index``, (K,) long; None: prompt i reads map i)."""
+
+    def __init__(self, text: TextFeatures, frame_index: Optional[Tensor]) -> None:
+        self.text = text
+        self.frame_index = frame_index
+
+
+class TextConditionedMixin:
+    """Adds a text encoder and a backbone-output fusion to an mmdet3d detector.
+
+    Use through `build_text_conditioned_detector` (registered as
+    ``TextConditioned3DDetector``), which mixes this class into the stock detector class.
+
+    Args:
+        text_encoder: Config of the prompt encoder (e.g. ``HFTextEncoder``).
+        fusion: Config of the multi-stage fusion (e.g. ``MultiStageFusion`` of
+            ``GatedGraphFusion``); ``in_channels`` defaults to the point backbone config's
+            ``out_channels`` and ``text_channels`` to the encoder's ``out_channels``.
+        prompt_key: Metainfo key of the prompt in each data sample.
+        **kwargs: The stock detector's arguments.
+    """
+
+    def __init__(self, *args, text_encoder: dict, fusion: dict, prompt_key: str = 'prompt',
+                 **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.backbone_attr = self._find_backbone_attr()
+        self.prompt_key = prompt_key
+        self.text_encoder = MODELS.build(text_encoder)
+        fusion = dict(fusion)
+        if 'in_channels' not in fusion:
+            backbone_cfg = kwargs.get(self.backbone_attr) or {}
+            if 'out_channels' not in backbone_cfg:
+                raise ValueError(
+                    f'{type(self).__name__}: fusion.in_channels is not set and the '
+                    f'{self.backbone_attr} config has no out_channels to take it from')
+            fusion['in_channels'] = list(backbone_cfg['out_channels'])
+        fusion.setdefault('text_channels', self.text_encoder.out_channels)
+        self.text_fusion = MODELS.build(fusion)
+        self._text_context: Optional[_TextContext] = None
+        getattr(self, self.backbone_attr).register_forward_hook(self._fuse_backbone_outputs)
+
+    def _find_backbone_attr(self) -> str:
+        for name in BACKBONE_ATTRS:
+            if isinstance(getattr(self, name, None), nn.Module):
+                return name
+        raise TypeError(f'{type(self).__name__}: text conditioning needs a point backbone '
+                        f'(one of the attributes {BACKBONE_ATTRS}); the detector has none')
+
+    # ------------------------------------------------------------------ prompts → features
+    def prompts_of(self, batch_data_samples: Sequence[Det3DDataSample]) -> List[str]:
+        """The prompt string of every data sample (``metainfo[prompt_key]``)."""
+        if batch_data_samples is None:
+            raise ValueError(f'{type(self).__name__} needs data samples carrying '
+                             f'metainfo[{self.prompt_key!r}]; got None')
+        prompts = []
+        for i, sample in enumerate(batch_data_samples):
+            prompt = sample.metainfo.get(self.prompt_key)
+            if not isinstance(prompt, str):
+                raise ValueError(
+                    f'{type(self).__name__}: data sample {i} has no string '
+                    f'metainfo[{self.prompt_key!r}] (got {prompt!r}); the dataset must provide '
+                    f'the prompt and the pipeline must pack it (Pack3DDetInputs meta_keys)')
+            prompts.append(prompt)
+        return prompts
+
+    @contextlib.contextmanager
+    def text_conditioning(self, batch_data_samples: Sequence[Det3DDataSample],
+                          frame_index: Optional[Tensor] = None) -> Iterator[TextFeatures]:
+        """Encode the samples' prompts and make the backbone hook fuse them while active."""
+        if self._text_context is not None:
+            raise RuntimeError(f'{type(self).__name__}: nested text conditioning')
+        text = self.text_encoder(self.prompts_of(batch_data_samples))
+        self._text_context = _TextContext(text, frame_index)
+        try:
+            yield text
+        finally:
+            self._text_context = None
+
+    def _fuse_backbone_outputs(self, module: nn.Module, args: tuple, output):
+        ctx = self._text_context
+        if ctx is None:
+            raise RuntimeError(
+                f'{type(self).__name__}: the point backbone ran without prompts; call loss(), '
+                f'predict(), _forward() or predict_prompts(), or wrap the call in '
+                f'`with model.text_conditioning(data_samples):`')
+        single = isinstance(output, Tensor)
+        feats = [output] if single else list(output)
+        if ctx.frame_index is not None:
+            feats = [f.index_select(0, ctx.frame_index) for f in feats]
+        if feats[0].shape[0] != len(ctx.text):
+            raise ValueError(
+                f'{type(self).__name__}: the backbone produced {feats[0].shape[0]} BEV maps '
+                f'for {len(ctx.text)} prompts (a sample without any voxel at the end of the '
+                f'batch makes mmdet3d count one sample less)')
+        fused = self.text_fusion(feats, ctx.text)
+        if single:
+            return fused[0]
+        return type(output)(fused) if isinstance(output, tuple) else list(fused)
+
+    # ------------------------------------------------------------------ detector API
+    def loss(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample],
+             **kwargs):
+        with self.text_conditioning(batch_data_samples):
+            return super().loss(batch_inputs_dict, batch_data_samples, **kwargs)
+
+    def predict(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample],
+                **kwargs):
+        with self.text_conditioning(batch_data_samples):
+            return super().predict(batch_inputs_dict, batch_data_samples, **kwargs)
+
+    def _forward(self, batch_inputs_dict: dict,
+                 batch_data_samples: Optional[List[Det3DDataSample]] = None, **kwargs):
+        # Tensor mode as the stock detector has it (mmdet3d's MVX detectors have none).
+        with self.text_conditioning(batch_data_samples):
+            return super()._forward(batch_inputs_dict, batch_data_samples, **kwargs)
+
+    @torch.no_grad()
+    def predict_prompts(self, data: dict, prompts: Sequence[str],
+                        prompt_ids: Optional[Sequence[str]] = None) -> List[Det3DDataSample]:
+        """Detect the objects of K prompts in one frame, running the point branch once.
+
+        Args:
+            data: One frame as the data loader gives it (``inputs=dict(points=[(N, F)])``,
+                ``data_samples=[Det3DDataSample]``), i.e. before the data preprocessor.
+            prompts: K prompt strings.
+            prompt_ids: Optional K ids stored as ``metainfo['prompt_id']``.
+
+        Returns:
+            K data samples (copies of the frame's sample with ``prompt`` set), each with its
+            ``pred_instances_3d``; equal to K single-prompt ``test_step`` runs.
+        """
+        prompts = list(prompts)
+        if not prompts:
+            raise ValueError('predict_prompts needs at least one prompt')
+        if prompt_ids is not None and len(prompt_ids) != len(prompts):
+            raise ValueError(f'predict_prompts: {len(prompt_ids)} prompt ids for '
+                             f'{len(prompts)} prompts')
+        data = self.data_preprocessor(data, False)
+        inputs, samples = data['inputs'], data['data_samples']
+        if len(samples) != 1:
+            raise ValueError(f'predict_prompts takes one frame, got {len(samples)} samples')
+        per_prompt = []
+        for i, prompt in enumerate(prompts):
+            sample = samples[0].clone()
+            meta = {self.prompt_key: prompt}
+            if prompt_ids is not None:
+                meta['prompt_id'] = prompt_ids[i]
+            sample.set_metainfo(meta)
+            per_prompt.append(sample)
+        frame_index = torch.zeros(len(prompts), dtype=torch.long,
+                                  device=self._first_param_device())
+        with self.text_conditioning(per_prompt, frame_index):
+            return super().predict(inputs, per_prompt)
+
+    def _first_param_device(self) -> torch.device:
+        return next(self.parameters()).device
+
+
+_CLASSES: Dict[type, type] = {}
+
+
+def text_conditioned_class(base: type) -> type:
+    """The text-conditioned subclass of a detector class (created once, module-level name
+    ``TextConditioned<Base>`` so that models pickle)."""
+    if not (isinstance(base, type) and issubclass(base, Base3DDetector)):
+        raise TypeError(f'text conditioning needs an mmdet3d Base3DDetector class, got {base!r}')
+    cls = _CLASSES.get(base)
+    if cls is None:
+        name = f'TextConditioned{base.__name__}'
+        cls = type(name, (TextConditionedMixin, base), {
+            '__module__': __name__,
+            '__qualname__': name,
+            '__doc__': f'{base.__name__} conditioned on text prompts (see TextConditionedMixin).'
+        })
+        _CLASSES[base] = cls
+        globals()[name] = cls
+    return cls
+
+
+@MODELS.register_module(name='TextConditioned3DDetector')
+def build_text_conditioned_detector(detector_type: str, text_encoder: dict, fusion: dict,
+                                    prompt_key: str = 'prompt', **detector_cfg) -> nn.Module:
+    """Build a text-conditioned version of a registered mmdet3d detector.
+
+    Args:
+        detector_type: Registered detector class, e.g. ``'VoxelNet'`` or ``'CenterPoint'``.
+        text_encoder: Prompt encoder config.
+        fusion: Backbone-output fusion config (see `TextConditionedMixin`).
+        prompt_key: Metainfo key of the prompt.
+        **detector_cfg: Everything the stock detector takes (its config minus ``type``).
+
+    Returns:
+        An instance of ``TextConditioned<detector_type>``, a subclass of the stock class.
+    """
+    base = MODELS.get(detector_type)
+    if base is None:
+        raise KeyError(f'TextConditioned3DDetector: detector_type {detector_type!r} is not a '
+                       f'registered mmdet3d model')
+    cls = text_conditioned_class(base)
+    return cls(text_encoder=text_encoder, fusion=fusion, prompt_key=prompt_key, **detector_cfg)

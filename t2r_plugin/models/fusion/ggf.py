@@ -1,0 +1,171 @@
+"""Gated Graph Fusion (GGF, eqs. (1)-(6) of the paper) and the multi-stage wrapper.
+
+One stage, for BEV features ``F_R`` (B, C, H, W) and prompt tokens ``F_T`` (B, L, C_t):
+
+* Max-Relative graph conv: ``F~ = max_j (F_i - F_j) W_agg``           (eq. 3)
+* update with a residual concat: ``F^ = (F~ W_update) (+) F_i``         (eq. 4, 2C wide)
+  and a 1x1 projection back to C, so that ``F_G(R)`` is (B, C, H, W) as the paper states
+* ``F^_T = MaxPool_tokens(F_T)`` over valid tokens                    (eq. 5)
+* ``F_R|T = F_G ⊙ σ(F^_T W_T) + F_G``                                   (eq. 6)
+
+Ablations of the paper's Table (GGF rows): ``graph='conv'`` replaces the graph aggregation by a
+plain 3x3 convolution (GConv → Conv); ``text_pool='avg'`` pools tokens by their mean
+(MaxPool → AvgPool).
+"""
+from __future__ import annotations
+
+from typing import List, Optional, Sequence
+
+import torch
+from mmcv.cnn import ConvModule
+from mmdet3d.registry import MODELS
+from mmengine.model import BaseModule
+from torch import Tensor, nn
+
+from ..text_encoders import TextFeatures, masked_max_pool, masked_mean_pool
+from .graph import max_relative_aggregate
+
+
+TEXT_POOLS = ('max', 'avg', 'pooled')
+
+
+def pool_text(text: TextFeatures, mode: str) -> Tensor:
+    """Sentence vector (B, C_t) of `TextFeatures`: ``'max'``/``'avg'`` over valid tokens or
+    the encoder's own ``'pooled'`` vector."""
+    if mode == 'max':
+        return masked_max_pool(text.tokens, text.mask)
+    if mode == 'avg':
+        return masked_mean_pool(text.tokens, text.mask)
+    if mode == 'pooled':
+        return text.pooled
+    raise ValueError(f'text_pool must be one of {TEXT_POOLS}, got {mode!r}')
+
+
+def check_fusion_inputs(name: str, x: Tensor, text: TextFeatures, in_channels: int,
+                        text_channels: int) -> None:
+    """Clear errors for mismatched BEV/text inputs of a fusion module."""
+    if x.dim() != 4 or x.shape[1] != in_channels:
+        raise ValueError(f'{name}: expected BEV features (B, {in_channels}, H, W), '
+                         f'got {tuple(x.shape)}')
+    if text.tokens.dim() != 3 or text.channels != text_channels:
+        raise ValueError(f'{name}: expected text tokens (B, L, {text_channels}), '
+                         f'got {tuple(text.tokens.shape)}')
+    if len(text) != x.shape[0]:
+        raise ValueError(f'{name}: {x.shape[0]} BEV maps but {len(text)} prompts')
+
+
+@MODELS.register_module()
+class GatedGraphFusion(BaseModule):
+    """One GGF stage: graph-aggregated BEV features gated by the pooled prompt.
+
+    Args:
+        in_channels: BEV channels C.
+        text_channels: Text feature width C_t.
+        k: Neighbour shift step of the Max-Relative aggregation (the reference's K = 2).
+        graph: ``'max_relative'`` (the paper) or ``'conv'`` (ablation GConv → Conv).
+        text_pool: ``'max'`` (the paper), ``'avg'`` (ablation) or ``'pooled'``.
+        norm_cfg: Norm after each 1x1 projection.
+        act_cfg: Activation after each projection.
+        init_cfg: mmengine init config.
+    """
+
+    GRAPHS = ('max_relative', 'conv')
+
+    def __init__(self,
+                 in_channels: int,
+                 text_channels: int,
+                 k: int = 2,
+                 graph: str = 'max_relative',
+                 text_pool: str = 'max',
+                 norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
+                 act_cfg: dict = dict(type='ReLU'),
+                 init_cfg: Optional[dict] = None) -> None:
+        super().__init__(init_cfg=init_cfg)
+        if graph not in self.GRAPHS:
+            raise ValueError(f'GatedGraphFusion: graph must be one of {self.GRAPHS}, '
+                             f'got {graph!r}')
+        if text_pool not in TEXT_POOLS:
+            raise ValueError(f'GatedGraphFusion: text_pool must be one of {TEXT_POOLS}, '
+                             f'got {text_pool!r}')
+        self.in_channels = in_channels
+        self.text_channels = text_channels
+        self.k = k
+        self.graph = graph
+        self.text_pool = text_pool
+        conv = dict(conv_cfg=dict(type='Conv2d'), norm_cfg=norm_cfg, act_cfg=act_cfg)
+        if graph == 'max_relative':
+            self.w_agg = ConvModule(in_channels, in_channels, 1, **conv)
+        else:
+            self.w_agg = ConvModule(in_channels, in_channels, 3, padding=1, **conv)
+        self.w_update = ConvModule(in_channels, in_channels, 1, **conv)
+        self.w_out = ConvModule(2 * in_channels, in_channels, 1, **conv)
+        self.w_text = nn.Linear(text_channels, in_channels)
+
+    def graph_features(self, x: Tensor) -> Tensor:
+        """``F_G(R)`` (B, C, H, W) of eqs. (3)-(4)."""
+        agg = max_relative_aggregate(x, self.k) if self.graph == 'max_relative' else x
+        updated = self.w_update(self.w_agg(agg))
+        return self.w_out(torch.cat([updated, x], dim=1))
+
+    def forward(self, x: Tensor, text: TextFeatures) -> Tensor:
+        """Fuse.
+
+        Args:
+            x: BEV features (B, C, H, W).
+            text: Prompt features with B rows.
+
+        Returns:
+            Text-conditioned BEV features (B, C, H, W).
+        """
+        check_fusion_inputs(type(self).__name__, x, text, self.in_channels, self.text_channels)
+        g = self.graph_features(x)
+        gate = self.w_text(pool_text(text, self.text_pool)).sigmoid()
+        return g * gate[:, :, None, None] + g
+
+
+@MODELS.register_module()
+class MultiStageFusion(BaseModule):
+    """Applies one fusion module per backbone stage (GGF-FPN when ``stage`` is GGF).
+
+    Args:
+        stage: Config of the per-stage fusion (``in_channels``/``text_channels`` are filled in).
+        in_channels: Channels of every backbone output, e.g. ``[64, 128, 256]``.
+        text_channels: Text feature width.
+        stages: Indices of the stages to fuse (others pass through); None: all.
+        init_cfg: mmengine init config.
+    """
+
+    def __init__(self,
+                 stage: dict,
+                 in_channels: Sequence[int],
+                 text_channels: int,
+                 stages: Optional[Sequence[int]] = None,
+                 init_cfg: Optional[dict] = None) -> None:
+        super().__init__(init_cfg=init_cfg)
+        self.in_channels = list(in_channels)
+        self.stages = list(range(len(self.in_channels))) if stages is None else list(stages)
+        bad = [s for s in self.stages if not 0 <= s < len(self.in_channels)]
+        if bad:
+            raise ValueError(f'MultiStageFusion: stages {bad} out of range for '
+                             f'{len(self.in_channels)} backbone outputs')
+        self.fusions = nn.ModuleList(
+            MODELS.build(dict(stage, in_channels=self.in_channels[s], text_channels=text_channels))
+            for s in self.stages)
+
+    def forward(self, feats: Sequence[Tensor], text: TextFeatures) -> List[Tensor]:
+        """Fuse every selected stage.
+
+        Args:
+            feats: Backbone outputs, stage i of shape (B, in_channels[i], H_i, W_i).
+            text: Prompt features with B rows.
+
+        Returns:
+            List of the same shapes.
+        """
+        feats = list(feats)
+        if len(feats) != len(self.in_channels):
+            raise ValueError(f'MultiStageFusion: built for {len(self.in_channels)} backbone '
+                             f'outputs, got {len(feats)}')
+        for s, fusion in zip(self.stages, self.fusions):
+            feats[s] = fusion(feats[s], text)
+        return feats

@@ -1,0 +1,4 @@
+"""Detection heads."""
+from .center_head import CenterHeadNoVelocity
+
+__all__ = ['CenterHeadNoVelocity']

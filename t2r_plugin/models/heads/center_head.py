@@ -1,0 +1,60 @@
+"""CenterPoint's head for boxes without velocity (VoD / Talk2Radar, KITTI-style 7-d boxes).
+
+mmdet3d 1.4's ``CenterHead`` predicts without a ``vel`` branch (its decoder has a KITTI
+branch) but its training targets always unpack a velocity (``vx, vy = box[7:]``) and its
+loss always concatenates a ``vel`` prediction. This subclass feeds both with zeros when the
+ground truth has no velocity, so the velocity terms contribute exactly nothing. It also
+applies the task heads' ``init_bias`` (heatmap prior), which the stock head never does.
+"""
+from __future__ import annotations
+
+from typing import List
+
+import torch
+from mmdet3d.models.dense_heads import CenterHead
+from mmdet3d.registry import MODELS
+from mmengine.structures import InstanceData
+
+
+@MODELS.register_module()
+class CenterHeadNoVelocity(CenterHead):
+    """``CenterHead`` for datasets whose boxes have no velocity.
+
+    Configure it as ``CenterHead`` without ``vel`` in ``common_heads``, ``code_size=7`` and
+    eight ``code_weights`` (reg 2, height 1, dim 3, rot 2); two zero weights are appended for
+    the velocity slots of mmdet3d's target layout.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        if 'vel' in (kwargs.get('common_heads') or {}):
+            raise ValueError('CenterHeadNoVelocity: remove `vel` from common_heads (the '
+                             'dataset has no velocity labels), or use CenterHead')
+        super().__init__(*args, **kwargs)
+        weights = (self.train_cfg or {}).get('code_weights')
+        if weights is not None and len(weights) == 8:
+            self.train_cfg['code_weights'] = list(weights) + [0.0, 0.0]
+
+    def init_weights(self) -> None:
+        """Also initialise the task heads (mmdet3d keeps them in a plain ``nn.ModuleList``,
+        which mmengine's recursion skips, so their ``init_bias`` would never be applied)."""
+        super().init_weights()
+        for head in self.task_heads:
+            head.init_weights()
+
+    def loss_by_feat(self, preds_dicts, batch_gt_instances_3d: List[InstanceData], *args,
+                     **kwargs):
+        for preds in preds_dicts:
+            reg = preds[0]['reg']
+            preds[0]['vel'] = reg.new_zeros(reg.shape[0], 2, *reg.shape[2:])
+        padded = [self._with_zero_velocity(gt) for gt in batch_gt_instances_3d]
+        return super().loss_by_feat(preds_dicts, padded, *args, **kwargs)
+
+    @staticmethod
+    def _with_zero_velocity(gt: InstanceData) -> InstanceData:
+        boxes = gt.bboxes_3d
+        if boxes.tensor.shape[1] >= 9:
+            return gt
+        zeros = boxes.tensor.new_zeros(boxes.tensor.shape[0], 9 - boxes.tensor.shape[1])
+        out = gt.clone()
+        out.bboxes_3d = type(boxes)(torch.cat([boxes.tensor, zeros], dim=1), box_dim=9)
+        return out
