@@ -63,7 +63,8 @@ def demo_config(data_root: str, work_dir: str, iters: int, with_text: bool, seed
         cfg.val_dataloader.dataset.indices = val_samples
     cfg.val_evaluator.ann_file = osp.join(data_root, info_dir, 'talk2radar_infos_val.pkl')
     cfg.test_evaluator.ann_file = osp.join(data_root, info_dir, 'talk2radar_infos_test.pkl')
-    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=iters, val_interval=iters + 1)
+    # IterBasedTrainLoop validates once, at the last iteration
+    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=iters, val_interval=iters)
     warmup = min(20, max(1, iters // 5))
     cfg.param_scheduler = [
         dict(type='LinearLR', start_factor=0.1, by_epoch=False, begin=0, end=warmup),
@@ -80,13 +81,20 @@ def demo_config(data_root: str, work_dir: str, iters: int, with_text: bool, seed
 
 
 def train_and_evaluate(cfg: Config) -> Dict[str, float]:
-    """Train with mmengine's Runner, save the last checkpoint, evaluate on the val split."""
+    """Train with mmengine's Runner, save the last checkpoint, evaluate on the val split.
+
+    The metrics are those of the validation the training loop runs at its last iteration
+    (mmengine's RuntimeInfoHook keeps them in the message hub as ``val/<key>``).
+    """
     from mmengine.runner import Runner
 
     runner = Runner.from_cfg(cfg)
     runner.train()
-    metrics = runner.val()
-    return {k: float(v) for k, v in metrics.items()}
+    metrics = {key[len('val/'):]: float(buf.current())
+               for key, buf in runner.message_hub.log_scalars.items() if key.startswith('val/')}
+    if not metrics:
+        raise RuntimeError(f'{cfg.work_dir}: training finished without a validation result')
+    return metrics
 
 
 def render_validation_pictures(cfg: Config, checkpoint: str, out_dir: str, frames: int = 2,

@@ -85,3 +85,23 @@ def test_rejects_a_velocity_branch():
     cfg['type'] = 'CenterHeadNoVelocity'
     with pytest.raises(ValueError, match='remove `vel`'):
         MODELS.build(cfg)
+
+
+@pytest.mark.parametrize('std, bounded', [(1e-3, True), (None, False)])
+def test_small_final_conv_init_starts_at_the_heatmap_prior(std, bounded):
+    torch.manual_seed(0)
+    cfg = head_cfg(with_vel=False)
+    cfg['final_conv_std'] = std
+    head = MODELS.build(cfg)
+    head.init_weights()
+    head.train()
+    feats = [torch.randn(2, 16, 32, 32) * 3]
+    preds = head(feats)
+    heat = torch.cat([p[0]['heatmap'].flatten() for p in preds])
+    loss = head.loss_by_feat(preds, [gt(7), gt(7)])
+    heat_loss = sum(float(v) for k, v in loss.items() if 'heatmap' in k)
+    if bounded:  # every logit at the prior: p = sigmoid(-2.19) ~ 0.1, a focal loss of O(10)
+        assert float((heat + 2.19).abs().max()) < 0.5
+        assert heat_loss < 100
+    else:  # mmdet3d's Kaiming fan-out init: logits far from the prior
+        assert float((heat + 2.19).abs().max()) > 2

@@ -4,7 +4,10 @@ mmdet3d 1.4's ``CenterHead`` predicts without a ``vel`` branch (its decoder has 
 branch) but its training targets always unpack a velocity (``vx, vy = box[7:]``) and its
 loss always concatenates a ``vel`` prediction. This subclass feeds both with zeros when the
 ground truth has no velocity, so the velocity terms contribute exactly nothing. It also
-applies the task heads' ``init_bias`` (heatmap prior), which the stock head never does.
+applies the task heads' ``init_bias`` (heatmap prior), which the stock head never does, and
+starts each task head's last convolution small (CenterNet-style): mmdet3d's Kaiming fan-out
+init of those 1- to 3-channel convolutions gives heatmap logits with a std of ~7, a focal loss
+of ~1e4 at the first step and, in short CPU runs, divergence to NaN boxes.
 """
 from __future__ import annotations
 
@@ -23,9 +26,15 @@ class CenterHeadNoVelocity(CenterHead):
     Configure it as ``CenterHead`` without ``vel`` in ``common_heads``, ``code_size=7`` and
     eight ``code_weights`` (reg 2, height 1, dim 3, rot 2); two zero weights are appended for
     the velocity slots of mmdet3d's target layout.
+
+    Args:
+        final_conv_std: Std of the normal init of every task head's last convolution (bias 0,
+            the heatmap's ``init_bias``); None keeps mmdet3d's Kaiming init.
+        *args, **kwargs: ``CenterHead``'s arguments.
     """
 
-    def __init__(self, *args, **kwargs) -> None:
+    def __init__(self, *args, final_conv_std: float | None = 1e-3, **kwargs) -> None:
+        self.final_conv_std = final_conv_std
         if 'vel' in (kwargs.get('common_heads') or {}):
             raise ValueError('CenterHeadNoVelocity: remove `vel` from common_heads (the '
                              'dataset has no velocity labels), or use CenterHead')
@@ -40,6 +49,24 @@ class CenterHeadNoVelocity(CenterHead):
         super().init_weights()
         for head in self.task_heads:
             head.init_weights()
+            if self.final_conv_std is None:
+                continue
+            for name, last in self._final_convs(head):
+                conv = getattr(last, 'conv', last)  # a ConvModule or a plain conv
+                torch.nn.init.normal_(conv.weight, std=self.final_conv_std)
+                if conv.bias is not None:
+                    torch.nn.init.constant_(conv.bias, head.init_bias if name == 'heatmap'
+                                            else 0.0)
+
+    @staticmethod
+    def _final_convs(head) -> List[tuple]:
+        """(name, last layer) of every output branch of a ``SeparateHead`` or a
+        ``DCNSeparateHead`` (whose heatmap branch is ``cls_head`` and whose regression
+        branches live in ``task_head``)."""
+        if hasattr(head, 'cls_head'):
+            return [('heatmap', head.cls_head[-1])] + [
+                (name, getattr(head.task_head, name)[-1]) for name in head.task_head.heads]
+        return [(name, getattr(head, name)[-1]) for name in head.heads]
 
     def loss_by_feat(self, preds_dicts, batch_gt_instances_3d: List[InstanceData], *args,
                      **kwargs):
