@@ -27,11 +27,8 @@ repetition, so load from other processes hits them alike. Ratios are
 """
 import argparse
 import json
-import os
-import platform
 import statistics
 import sys
-import time
 from pathlib import Path
 from typing import Callable, Dict, List, Optional
 
@@ -41,6 +38,9 @@ from torch import Tensor
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import machine_info, time_interleaved  # noqa: E402
 from t2r_plugin.models.necks.dcnv3 import (  # noqa: E402
     dcnv3_core, dcnv3_core_mmcv, mmcv_dcn_available)
 
@@ -120,11 +120,6 @@ def make_mmcv_dcn(inputs: Dict[str, Tensor], groups: int):
     return run
 
 
-def sync(device: str) -> None:
-    if device.startswith('cuda'):
-        torch.cuda.synchronize()
-
-
 def make_inputs(batch: int, channels: int, h: int, w: int, groups: int,
                 device: str, seed: int = 0) -> Dict[str, Tensor]:
     gen = torch.Generator().manual_seed(seed)
@@ -164,23 +159,6 @@ def make_calls(impls: Dict[str, Callable], inputs: Dict[str, Tensor],
     return calls
 
 
-def time_interleaved(calls: Dict[tuple, Callable[[], None]], device: str,
-                     reps: int) -> Dict[tuple, List[float]]:
-    """Seconds per call, ``reps`` rounds that run every call once in turn,
-    so that load from other processes hits all formulations alike."""
-    for call in calls.values():  # warm-up (allocator, kernels, caches)
-        call()
-    sync(device)
-    times = {key: [] for key in calls}
-    for _ in range(reps):
-        for key, call in calls.items():
-            start = time.perf_counter()
-            call()
-            sync(device)
-            times[key].append(time.perf_counter() - start)
-    return times
-
-
 def check_agreement(impls: Dict[str, Callable], inputs: Dict[str, Tensor],
                     groups: int) -> Dict[str, float]:
     """Largest |difference| of each formulation from ``ours`` (sanity)."""
@@ -190,30 +168,6 @@ def check_agreement(impls: Dict[str, Callable], inputs: Dict[str, Tensor],
             name: float((fn(groups=groups, **inputs) - ref).abs().max())
             for name, fn in impls.items() if name != 'ours'
         }
-
-
-def machine_info(device: str) -> Dict[str, object]:
-    info = {
-        'platform': platform.platform(),
-        'processor': platform.processor() or platform.machine(),
-        'cpu_count': os.cpu_count(),
-        'torch_threads': torch.get_num_threads(),
-        'python': platform.python_version(),
-        'torch': torch.__version__,
-        'device': device,
-    }
-    if hasattr(os, 'getloadavg'):
-        # Other work on the machine inflates CPU timings; record it.
-        info['load_average_1m'] = os.getloadavg()[0]
-    try:
-        import mmcv
-        info['mmcv'] = mmcv.__version__
-    except ImportError:
-        info['mmcv'] = None
-    if device.startswith('cuda'):
-        info['gpu'] = torch.cuda.get_device_name()
-        info['cuda'] = torch.version.cuda
-    return info
 
 
 def main(argv: Optional[List[str]] = None) -> Dict[str, object]:

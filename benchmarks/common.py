@@ -1,0 +1,137 @@
+"""Shared helpers of the benchmark scripts: device choice, machine/versions, timing, JSON.
+
+Timing follows one rule everywhere: the compared variants take turns within each repetition
+(so load from other processes on a shared machine hits them alike) and the figure reported is
+the median over repetitions, after one untimed warm-up call of each.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Dict, Hashable, List, Optional
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = Path(__file__).resolve().parent / 'results'
+
+if str(ROOT) not in sys.path:  # run from a source checkout without installing
+    sys.path.insert(0, str(ROOT))
+
+
+def default_device() -> str:
+    """``'cuda'`` when a GPU is visible, else ``'cpu'``."""
+    return 'cuda' if torch.cuda.is_available() else 'cpu'
+
+
+def sync(device: str) -> None:
+    """Wait for queued GPU work, so that wall time covers it."""
+    if str(device).startswith('cuda'):
+        torch.cuda.synchronize()
+
+
+def machine_info(device: str) -> Dict[str, object]:
+    """Platform, CPU count, thread count, load, library versions and the GPU (if used)."""
+    info = {
+        'platform': platform.platform(),
+        'processor': platform.processor() or platform.machine(),
+        'cpu_count': os.cpu_count(),
+        'torch_threads': torch.get_num_threads(),
+        'python': platform.python_version(),
+        'torch': torch.__version__,
+        'device': device,
+    }
+    if hasattr(os, 'getloadavg'):
+        # Other work on the machine inflates CPU timings; record it.
+        info['load_average_1m'] = os.getloadavg()[0]
+    try:
+        import mmcv
+        info['mmcv'] = mmcv.__version__
+    except ImportError:
+        info['mmcv'] = None
+    if str(device).startswith('cuda'):
+        info['gpu'] = torch.cuda.get_device_name()
+        info['cuda'] = torch.version.cuda
+    return info
+
+
+def stack_versions() -> Dict[str, Optional[str]]:
+    """Versions of the OpenMMLab stack (None where a package is missing)."""
+    out: Dict[str, Optional[str]] = {}
+    for name in ('mmengine', 'mmdet', 'mmdet3d', 'transformers', 'numpy'):
+        try:
+            out[name] = __import__(name).__version__
+        except ImportError:
+            out[name] = None
+    return out
+
+
+def time_interleaved(calls: Dict[Hashable, Callable[[], None]], device: str, reps: int,
+                     warmup: int = 1) -> Dict[Hashable, List[float]]:
+    """Seconds per call of each entry: ``reps`` rounds that run every call once in turn."""
+    for _ in range(warmup):  # allocator, kernels, caches, lazy imports
+        for call in calls.values():
+            call()
+    sync(device)
+    times: Dict[Hashable, List[float]] = {key: [] for key in calls}
+    for _ in range(reps):
+        for key, call in calls.items():
+            start = time.perf_counter()
+            call()
+            sync(device)
+            times[key].append(time.perf_counter() - start)
+    return times
+
+
+def medians(times: Dict[Hashable, List[float]]) -> Dict[Hashable, float]:
+    """Median of each entry's repetitions."""
+    return {key: statistics.median(v) for key, v in times.items()}
+
+
+def write_json(name: str, result: Dict[str, object], out_dir: Optional[Path] = None) -> Path:
+    """Write ``result`` to ``<out_dir>/<name>.json`` (default benchmarks/results/)."""
+    out_dir = Path(out_dir) if out_dir is not None else RESULTS
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f'{name}.json'
+    path.write_text(json.dumps(result, indent=2, default=str))
+    return path
+
+
+# ---------------------------------------------------------------------- synthetic data
+SENSOR = 'radar_5frames'
+
+
+def make_synthetic_set(root: str, frames: int, seed: int = 0,
+                       prompts_per_frame: int = 3) -> dict:
+    """Write a synthetic Talk2Radar set under ``root`` and its info files (``t2r synth`` +
+    ``t2r create-data``); returns the generator's summary."""
+    from t2r_plugin.datasets.converter import create_info_files
+    from t2r_plugin.datasets.synthetic import generate_dataset
+
+    summary = generate_dataset(root, num_frames=frames, seed=seed, sensor=SENSOR,
+                               prompts_per_frame=prompts_per_frame)
+    create_info_files(root, sensor=SENSOR, out_dir=os.path.join(root, SENSOR))
+    return summary
+
+
+def build_split(cfg, root: str, split: str, loader: str):
+    """The ``loader`` dataloader's dataset of ``cfg`` pointed at split ``split`` of ``root``."""
+    import copy
+
+    from mmdet3d.registry import DATASETS
+    ds_cfg = copy.deepcopy(cfg[loader].dataset)
+    ds_cfg.pop('indices', None)
+    ds_cfg.data_root = root
+    ds_cfg.ann_file = f'{SENSOR}/talk2radar_infos_{split}.pkl'
+    return DATASETS.build(ds_cfg)
+
+
+def collate(dataset, indices) -> dict:
+    """A data-loader batch (``inputs``, ``data_samples``) of the given dataset items."""
+    from mmengine.dataset import pseudo_collate
+    return pseudo_collate([dataset[i] for i in indices])
