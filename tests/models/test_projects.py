@@ -117,22 +117,14 @@ def test_t_radarnet_trains_and_predicts_per_prompt_on_the_real_pipeline(syntheti
     for split in ('train', 'test'):
         ds_cfg = cfg[f'{split}_dataloader'].dataset
         ds_cfg.data_root = str(synthetic_infos) + '/'
-        ds_cfg.filter_empty_gt = False if split == 'train' else ds_cfg.get('filter_empty_gt')
+        if split == 'train':
+            ds_cfg.filter_empty_gt = False  # a 6-frame set: keep every prompt
         datasets[split] = DATASETS.build(ds_cfg)
     test_set = datasets['test']
     torch.manual_seed(0)
     model = MODELS.build(cfg.model)
     model.init_weights()
     model.eval()
-    # An untrained head saturates scores at 1.0 and predicts random, huge, overlapping boxes,
-    # whose order, NMS and range filtering flip on 1e-7 differences between a batched and a
-    # single convolution. Small output layers (as after a little training) keep the scores
-    # distinct and the boxes sane, so the detections compare one to one.
-    with torch.no_grad():
-        for conv in model.pts_bbox_head.task_heads.modules():
-            if isinstance(conv, torch.nn.Conv2d) and conv.out_channels <= 3:
-                conv.weight.mul_(0.01)
-
     # All prompts of one frame at once: the point branch once, equal to one run per prompt
     # (raw head outputs and the final detections).
     frame = test_set[0]
