@@ -11,6 +11,9 @@ Each fix is idempotent and tested in ``tests/foundation``:
   ``weights_only=True``; mmengine 0.10.7 pickles a few numpy and mmengine objects (message hub
   history buffers, numpy scalars and arrays). Exactly those globals are allowlisted, so any
   other pickled global is still refused by torch.
+* :func:`patch_mmengine_cpu_dist_init` and :func:`patch_mmengine_cpu_ddp`: mmengine's pytorch
+  launcher and its DDP wrapper assume CUDA; on a CPU-only torch (gloo) they are made to skip
+  the device selection (found by ``tests/training``).
 """
 from __future__ import annotations
 
@@ -114,6 +117,10 @@ def patch_spconv_cpu_stream() -> bool:
     return True
 
 
+#: The statistics methods ``HistoryBuffer.__init__`` registers.
+DEFAULT_HISTORY_STATISTICS = ('min', 'max', 'current', 'mean')
+
+
 def _history_buffer_statistic(obj: object, name: str) -> Callable:
     """A ``getattr`` that only resolves ``HistoryBuffer``'s registered statistics methods.
 
@@ -124,8 +131,11 @@ def _history_buffer_statistic(obj: object, name: str) -> Callable:
     """
     from mmengine.logging import HistoryBuffer
 
-    method = HistoryBuffer._statistics_methods.get(name) if obj is HistoryBuffer else None
-    if method is None or getattr(HistoryBuffer, name, None) is not method:
+    # mmengine registers its default statistics only in HistoryBuffer.__init__, so a fresh
+    # process (e.g. `tools/train.py --resume`) may load a checkpoint before any buffer exists.
+    allowed = set(HistoryBuffer._statistics_methods) | set(DEFAULT_HISTORY_STATISTICS)
+    method = getattr(HistoryBuffer, name, None) if obj is HistoryBuffer else None
+    if name not in allowed or not callable(method):
         raise pickle.UnpicklingError(
             f'checkpoint asks for getattr({obj!r}, {name!r}); only the statistics methods of '
             'mmengine.logging.HistoryBuffer are allowed')
@@ -168,8 +178,66 @@ def allow_mmengine_checkpoint_globals() -> None:
     torch.serialization.add_safe_globals(mmengine_checkpoint_globals())
 
 
+def patch_mmengine_cpu_dist_init() -> bool:
+    """Make mmengine's ``init_dist('pytorch')`` work on a CPU-only torch (gloo).
+
+    mmengine 0.10.7 calls ``torch.cuda.set_device(local_rank)`` before
+    ``init_process_group``; a CPU-only torch has no ``torch._C._cuda_setDevice``, so every
+    ``torchrun ... --launcher pytorch`` run dies there. Without an accelerator there is no
+    device to select, so the process group is initialised directly (env:// from torchrun).
+    """
+    import torch
+    from mmengine.device import is_mlu_available, is_musa_available, is_npu_available
+    from mmengine.dist import utils as dist_utils
+
+    original = dist_utils._init_dist_pytorch
+    if getattr(original, 't2r_patched', False):
+        return True
+
+    def _init_dist_pytorch(backend, init_backend='torch', **kwargs) -> None:
+        accelerator = (torch.cuda.is_available() or is_mlu_available() or is_npu_available()
+                       or is_musa_available())
+        if accelerator or init_backend != 'torch':
+            return original(backend, init_backend=init_backend, **kwargs)
+        torch.distributed.init_process_group(backend=backend, **kwargs)
+
+    _init_dist_pytorch.t2r_patched = True  # type: ignore[attr-defined]
+    dist_utils._init_dist_pytorch = _init_dist_pytorch  # init_dist looks it up at call time
+    return True
+
+
+def patch_mmengine_cpu_ddp() -> bool:
+    """Drop ``device_ids`` when mmengine wraps a CPU module in ``MMDistributedDataParallel``.
+
+    mmengine's ``Runner.wrap_model`` passes ``device_ids=[LOCAL_RANK]``, which torch refuses
+    for a module on the CPU; GPU modules keep them.
+    """
+    from mmengine.model.wrappers import MMDistributedDataParallel
+
+    original = MMDistributedDataParallel.__init__
+    if getattr(original, 't2r_patched', False):
+        return True
+
+    def __init__(self, module, detect_anomalous_params: bool = False, **kwargs) -> None:
+        devices = {p.device.type for p in module.parameters()}
+        if kwargs.get('device_ids') is not None and devices == {'cpu'}:
+            kwargs['device_ids'] = None
+        original(self, module, detect_anomalous_params=detect_anomalous_params, **kwargs)
+
+    __init__.t2r_patched = True  # type: ignore[attr-defined]
+    MMDistributedDataParallel.__init__ = __init__
+    return True
+
+
+def register_history_buffer_statistics() -> None:
+    """Kept for callers of the training tests' fixes: the restricted ``getattr`` already
+    accepts mmengine's default statistics in a fresh process (DEFAULT_HISTORY_STATISTICS)."""
+
+
 def apply_all() -> None:
     """Check the stack, then apply every compatibility fix (idempotent)."""
     check_stack()
     patch_spconv_cpu_stream()
     allow_mmengine_checkpoint_globals()
+    patch_mmengine_cpu_dist_init()
+    patch_mmengine_cpu_ddp()

@@ -129,3 +129,19 @@ def test_checkpoint_getattr_is_limited_to_history_buffer_statistics(tmp_path):
     torch.save(dict(meta=dict(x=SneakyAttribute())), bad)
     with pytest.raises(pickle.UnpicklingError, match='only the statistics methods'):
         torch.load(bad, map_location='cpu', weights_only=True)
+
+
+def test_fresh_process_loads_a_checkpoint_before_any_history_buffer(tmp_path):
+    """`tools/train.py --resume` loads before logging anything: no HistoryBuffer exists yet."""
+    runner = make_runner(tmp_path, max_iters=3)
+    runner.train()
+    script = textwrap.dedent(f"""
+        import torch, t2r_plugin
+        from mmengine.logging import HistoryBuffer
+        HistoryBuffer._statistics_methods.clear()  # as in a fresh process
+        state = torch.load({str(tmp_path / 'iter_3.pth')!r}, map_location='cpu',
+                           weights_only=True)
+        print('LOADED', state['meta']['iter'])
+    """)
+    proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True)
+    assert 'LOADED 3' in proc.stdout, proc.stderr[-2000:]

@@ -1,0 +1,107 @@
+"""``mim train mmdet3d CONFIG`` (openmim, which runs mmdet3d's own ``tools/train.py``) trains a
+repository config with the plugin loaded from the config's ``custom_imports`` alone: nothing of
+the tests is imported or put on the path of these runs.
+
+The config is ``configs/demo/t-radarnet_demo_radar5.py`` (T-RadarNet at demo size on the
+Talk2Radar dataset base), pointed at the synthetic set and cut to one iteration of one sample
+with ``--cfg-options``, as a user would; ``--resume`` then continues it to a second.
+
+Two documented CPU paths need fixes still pending in ``t2r_plugin.compat`` (see
+``tests/training/launch_fixes.py`` for the failures and the fixes): resuming in a fresh
+process (``--resume``) and ``--launcher pytorch --gpus 2``. While compat lacks the fix
+functions of the same names, these checks assert the known failure and end as xfail (a
+strict xfail for the launcher); they become ordinary checks once compat has them.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import t2r_plugin
+from tests.training.train_setup import (REPO, load_checkpoint, run_command, subprocess_env, tail,
+                                        venv_bin)
+
+pytestmark = pytest.mark.slow
+
+CONFIG = REPO / 'configs/demo/t-radarnet_demo_radar5.py'
+TIMEOUT_S = 300
+
+
+def pending(*fixes: str) -> bool:
+    return not all(hasattr(t2r_plugin.compat, f) for f in fixes)
+
+
+def user_env(threads: int) -> dict:
+    env = subprocess_env(threads=threads)
+    env.pop('PYTHONPATH')  # the plugin comes from the installed package, as for a user
+    return env
+
+
+def data_options(root: Path, iters: int) -> list:
+    r5 = root / 'radar_5frames'
+    return [f'train_dataloader.dataset.data_root={root}',
+            f'val_dataloader.dataset.data_root={root}',
+            f'test_dataloader.dataset.data_root={root}',
+            f'val_evaluator.ann_file={r5 / "talk2radar_infos_val.pkl"}',
+            f'test_evaluator.ann_file={r5 / "talk2radar_infos_test.pkl"}',
+            f'train_cfg.max_iters={iters}', 'train_dataloader.batch_size=1',
+            'default_hooks.logger.interval=1']
+
+
+def mim_train(root: Path, work_dir: Path, iters: int, *args: str, cwd: Path, threads: int = 2):
+    cmd = [venv_bin('mim'), 'train', 'mmdet3d', str(CONFIG), '--work-dir', str(work_dir),
+           *args, '--cfg-options', *data_options(root, iters)]
+    return run_command(cmd, timeout=TIMEOUT_S, env=user_env(threads), cwd=cwd)
+
+
+def assert_text_conditioned_checkpoint(path: Path, iters: int) -> None:
+    ckpt = load_checkpoint(path)
+    assert ckpt['meta']['iter'] == iters
+    keys = ckpt['state_dict'].keys()
+    # The plugin's text-conditioned detector was built and trained, not a stock one.
+    assert any(k.startswith('text_fusion.') for k in keys)
+    assert any(k.startswith('text_encoder.') for k in keys)
+
+
+def test_mim_train_trains_a_repository_config_with_the_plugin_and_resumes(
+        synthetic_root, tmp_path):
+    work_dir = tmp_path / 'mim'
+    result = mim_train(synthetic_root, work_dir, 1, cwd=tmp_path)
+    out = result.stdout
+    assert result.returncode == 0, tail(out)
+    assert 'Training command is' in out and '.mim/tools/train.py' in out
+    assert "type='TextConditioned3DDetector'" in out  # the config as the runner got it
+    assert 'Iter(train) [1/1]' in out, tail(out)
+    assert_text_conditioned_checkpoint(work_dir / 'iter_1.pth', 1)
+
+    # `mim train ... --resume` in a fresh process continues from iter_1.pth.
+    resumed = mim_train(synthetic_root, work_dir, 2, '--resume', cwd=tmp_path)
+    if pending('register_history_buffer_statistics'):
+        # Still broken (launch_fixes.py, fix 2): it must fail for that known reason, and the
+        # test turns into a full check as soon as t2r_plugin.compat has the fix.
+        assert resumed.returncode != 0, 'resume works: drop this branch'
+        assert "getattr(<class 'mmengine.logging.history_buffer.HistoryBuffer'>, 'min')" in \
+            resumed.stdout, tail(resumed.stdout)
+        pytest.xfail('a fresh process refuses mmengine checkpoints until t2r_plugin.compat '
+                     'registers the HistoryBuffer statistics (launch_fixes.py, fix 2)')
+    assert resumed.returncode == 0, tail(resumed.stdout)
+    assert f'Auto resumed from the latest checkpoint {work_dir / "iter_1.pth"}' in \
+        resumed.stdout
+    assert 'Iter(train) [2/2]' in resumed.stdout and 'Iter(train) [1/2]' not in resumed.stdout
+    assert_text_conditioned_checkpoint(work_dir / 'iter_2.pth', 2)
+
+
+@pytest.mark.xfail(pending('patch_mmengine_cpu_dist_init', 'patch_mmengine_cpu_ddp'),
+                   strict=True,
+                   reason="mmengine's pytorch launcher and DDP wrapper fail on a CPU-only torch "
+                          'until t2r_plugin.compat fixes them (launch_fixes.py, fixes 1 and 3)')
+def test_mim_train_pytorch_launcher_with_two_processes_on_cpu(synthetic_root, tmp_path):
+    work_dir = tmp_path / 'mim'
+    result = mim_train(synthetic_root, work_dir, 2, '--launcher', 'pytorch', '--gpus', '2',
+                       cwd=tmp_path, threads=1)
+    assert result.returncode == 0, tail(result.stdout)
+    assert 'torch.distributed.launch' in result.stdout  # what mim runs for --launcher pytorch
+    assert 'Distributed training: True' in result.stdout
+    assert 'Iter(train) [2/2]' in result.stdout, tail(result.stdout)
+    assert_text_conditioned_checkpoint(work_dir / 'iter_2.pth', 2)

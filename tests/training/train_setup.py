@@ -1,0 +1,255 @@
+"""Small Talk2Radar training configs on the synthetic set, shared by the training tests.
+
+A config here is the real thing shrunk: it inherits the repository's bases exactly as a
+training config in ``configs/`` does (model ``configs/_base_/models/
+pointpillars_secfpn_text_talk2radar.py``: the text-conditioned PointPillars on the Talk2Radar
+radar range with 7 features and 10 points per pillar; dataset ``talk2radar-radar5.py``;
+schedule ``adamw-cosine-80e.py``; ``default_runtime.py``). Only the pillars are coarser
+(0.64 m: an 80 x 80 grid instead of the paper's 320 x 320) so that a step takes about a
+second on two shared CPU cores; every module and code path stays.
+
+Every config also imports ``tests.training.launch_fixes``: three fixes for mmengine on a
+CPU-only torch that belong in ``t2r_plugin.compat`` (see that module).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+import mmdet3d
+from mmengine.config import Config, ConfigDict
+
+from t2r_plugin.datasets import create_info_files, generate_dataset
+
+REPO = Path(__file__).resolve().parents[2]
+DATASET_BASE = REPO / 'configs/_base_/datasets/talk2radar-radar5.py'
+SCHEDULE_BASE = REPO / 'configs/_base_/schedules/adamw-cosine-80e.py'
+RUNTIME_BASE = REPO / 'configs/_base_/default_runtime.py'
+MODEL_BASE = REPO / 'configs/_base_/models/pointpillars_secfpn_text_talk2radar.py'
+#: mmdet3d's own training script, which `mim train mmdet3d` runs as well.
+TRAIN_SCRIPT = Path(mmdet3d.__file__).parent / '.mim' / 'tools' / 'train.py'
+
+#: The random transforms of the base train pipeline (dropped by ``random_augment=False``).
+RANDOM_TRANSFORMS = ('PromptAwareRandomFlip3D', 'PromptAwareGlobalRotScaleTrans', 'PointShuffle')
+#: Modules test configs import besides the plugin.
+RECORDER_MODULE = 'tests.training.recorder'
+FIXES_MODULE = 'tests.training.launch_fixes'
+
+
+def make_synthetic_root(root: Path, num_frames: int = 24, seed: int = 0,
+                        prompts_per_frame: int = 1) -> Path:
+    """Write a synthetic Talk2Radar set and its info files (``<root>/radar_5frames/*.pkl``)."""
+    generate_dataset(str(root), num_frames, seed=seed, prompts_per_frame=prompts_per_frame)
+    create_info_files(str(root), 'radar_5frames', str(root / 'radar_5frames'))
+    return root
+
+
+def shrink_grid(model: ConfigDict, voxel: float) -> ConfigDict:
+    """Set the pillar size of a PointPillars-style model config to ``voxel`` x ``voxel`` m in
+    place (same range and pillar height), with the scatter grid derived from it."""
+    vl = model.data_preprocessor.voxel_layer
+    pcr = [float(v) for v in vl.point_cloud_range]
+    voxel_size = [voxel, voxel, float(vl.voxel_size[2])]
+    nx = int(round((pcr[3] - pcr[0]) / voxel))
+    ny = int(round((pcr[4] - pcr[1]) / voxel))
+    if nx % 8 or ny % 8:
+        raise ValueError(f'a {nx} x {ny} grid does not divide by the backbone strides (8)')
+    vl.voxel_size = voxel_size
+    model.voxel_encoder.voxel_size = voxel_size
+    model.middle_encoder.output_shape = [ny, nx]
+    return model
+
+
+def training_config(data_root: Path, work_dir: Path, *,
+                    voxel: float = 0.64,
+                    batch_size: int = 2,
+                    num_workers: int = 0,
+                    persistent_workers: bool = False,
+                    max_epochs: int = 1,
+                    shuffle: bool = True,
+                    random_augment: bool = True,
+                    seed: int = 0,
+                    deterministic: bool = False,
+                    record: bool = True,
+                    fail_at_iter: Optional[int] = None,
+                    save_start_optimizer: bool = False,
+                    log_interval: int = 1) -> Config:
+    """A training config for the synthetic set at ``data_root`` (see the module docstring).
+
+    Validation is off (the metric has its own tests); checkpoints are written every epoch.
+
+    Args:
+        data_root: Root written by `make_synthetic_root`.
+        work_dir: Run directory.
+        voxel: Pillar size in metres.
+        batch_size: Samples per process and iteration.
+        num_workers: Data loader workers per process.
+        persistent_workers: Keep the workers between epochs (needs ``num_workers > 0``).
+        max_epochs: Epochs to train.
+        shuffle: Shuffle the training samples (seeded).
+        random_augment: Keep the base pipeline's random flip / rotation / shuffle.
+        seed: ``randomness.seed``.
+        deterministic: ``randomness.deterministic``.
+        record: Add `TrainingRecorderHook` (``record_rank<R>.json`` in the work dir).
+        fail_at_iter: Make the recorder end the run at this iteration.
+        save_start_optimizer: Make the recorder save the optimizer state training starts from.
+        log_interval: Logger interval in iterations.
+    """
+    cfg = _load_with_bases([MODEL_BASE, DATASET_BASE, SCHEDULE_BASE, RUNTIME_BASE], work_dir)
+    shrink_grid(cfg.model, voxel)
+    cfg.work_dir = str(work_dir)
+    # Unique names: several runners in one test process must not share their logger and
+    # visualizer instances (mmengine keys both by name).
+    cfg.experiment_name = f'{work_dir.name}_{uuid.uuid4().hex[:8]}'
+    cfg.visualizer.pop('name', None)
+
+    loader = cfg.train_dataloader
+    loader.update(batch_size=batch_size, num_workers=num_workers,
+                  persistent_workers=persistent_workers)
+    loader.sampler.shuffle = shuffle
+    loader.dataset.data_root = str(data_root)
+    if not random_augment:
+        loader.dataset.pipeline = [t for t in loader.dataset.pipeline
+                                   if t['type'] not in RANDOM_TRANSFORMS]
+    cfg.train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=1000)
+    # The cosine spans the run: the learning rate really changes from iteration to iteration.
+    cfg.param_scheduler[0].update(T_max=max_epochs, end=max_epochs)
+    for key in ('val_dataloader', 'val_cfg', 'val_evaluator', 'test_dataloader', 'test_cfg',
+                'test_evaluator'):
+        cfg[key] = None
+    cfg.default_hooks.logger.interval = log_interval
+    cfg.default_hooks.checkpoint.max_keep_ckpts = -1
+    cfg.randomness = dict(seed=seed, diff_rank_seed=False, deterministic=deterministic)
+
+    imports = ['t2r_plugin', FIXES_MODULE]
+    if record:
+        imports.append(RECORDER_MODULE)
+        cfg.custom_hooks = [dict(type='TrainingRecorderHook', fail_at_iter=fail_at_iter,
+                                 save_start_optimizer=save_start_optimizer)]
+    cfg.custom_imports = dict(imports=imports, allow_failed_imports=False)
+    return cfg
+
+
+def _load_with_bases(bases: Sequence[Path], work_dir: Path) -> Config:
+    """The merge of ``bases``, as mmengine resolves ``_base_`` (from a stub config file)."""
+    work_dir.mkdir(parents=True, exist_ok=True)
+    stub = work_dir / '_bases.py'
+    stub.write_text(f'_base_ = {[str(b) for b in bases]!r}\n')
+    return Config.fromfile(str(stub))
+
+
+def dump_config(cfg: Config, path: Path) -> Path:
+    """Write ``cfg`` as a self-contained Python config file."""
+    cfg.dump(str(path))
+    return path
+
+
+def subprocess_env(threads: int = 1) -> Dict[str, str]:
+    """Environment of training subprocesses: the repository importable (for the recorder and
+    configs' ``custom_imports``), offline Hugging Face, ``threads`` math threads each."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([str(REPO)] + [p for p in
+                                                       env.get('PYTHONPATH', '').split(os.pathsep)
+                                                       if p])
+    env.update(HF_HUB_OFFLINE='1', TRANSFORMERS_OFFLINE='1', OMP_NUM_THREADS=str(threads),
+               MKL_NUM_THREADS=str(threads), PYTHONUNBUFFERED='1')
+    return env
+
+
+def free_port() -> int:
+    """A TCP port nobody listens on right now (for torchrun's rendezvous)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def venv_bin(name: str) -> str:
+    """An executable next to the running interpreter (torchrun, mim)."""
+    return str(Path(sys.executable).parent / name)
+
+
+def torchrun_command(config: Path, nproc: int, port: int, *args: str) -> List[str]:
+    """``torchrun --nproc-per-node N tools/train.py CONFIG --launcher pytorch ...``."""
+    return [venv_bin('torchrun'), f'--nproc-per-node={nproc}', '--master-addr=127.0.0.1',
+            f'--master-port={port}', str(TRAIN_SCRIPT), str(config), '--launcher', 'pytorch',
+            *args]
+
+
+def tail(text: str, lines: int = 60) -> str:
+    return '\n'.join(text.splitlines()[-lines:])
+
+
+def run_command(cmd: Sequence[str], timeout: float, env: Optional[Dict[str, str]] = None,
+                cwd: Optional[Path] = None) -> subprocess.CompletedProcess:
+    """Run ``cmd`` (stdout and stderr together); a run past ``timeout`` seconds is a hang:
+    it is terminated (SIGTERM, which torchrun passes on to its workers, then SIGKILL) and
+    reported with the end of its output."""
+    proc = subprocess.Popen(list(cmd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=env, cwd=cwd, start_new_session=True)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            out, _ = proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            out, _ = proc.communicate()
+        raise AssertionError(f'{" ".join(map(str, cmd[:3]))} ... still running after {timeout} s '
+                             f'(hang); last output:\n{tail(out)}') from None
+    return subprocess.CompletedProcess(list(cmd), proc.returncode, out, None)
+
+
+@contextlib.contextmanager
+def single_thread():
+    """One torch math thread inside the block, as the subprocesses get: runs compared with
+    each other must round their sums alike."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def train_in_process(cfg: Config):
+    """Build a Runner from ``cfg`` in this process and train; returns the runner.
+
+    ``custom_imports`` are imported first, as ``Config.fromfile`` does for a config file."""
+    from mmengine.runner import Runner
+    from mmengine.utils import import_modules_from_strings
+
+    if cfg.get('custom_imports'):
+        import_modules_from_strings(**cfg.custom_imports)
+    runner = Runner.from_cfg(cfg)
+    runner.train()
+    return runner
+
+
+def load_checkpoint(path: Path) -> dict:
+    """``torch.load`` of an mmengine checkpoint with ``weights_only=True`` (the default).
+
+    Imports `launch_fixes` first: until ``t2r_plugin.compat`` registers the HistoryBuffer
+    statistics itself, a process that has not created a HistoryBuffer yet cannot load one.
+    """
+    import torch
+
+    import tests.training.launch_fixes  # noqa: F401
+
+    return torch.load(path, map_location='cpu')
+
+
+def recorder_of(runner):
+    """The `TrainingRecorderHook` of a runner."""
+    from tests.training.recorder import TrainingRecorderHook
+
+    return next(h for h in runner.hooks if isinstance(h, TrainingRecorderHook))
