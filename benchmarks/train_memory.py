@@ -250,7 +250,8 @@ def summarize(result: dict, warmup: int, window: int) -> dict:
         first_window_mb=round(first, 1), last_window_mb=round(last, 1),
         growth_mb=round(growth, 1), growth_pct=round(100 * growth / first, 2),
         slope_mb_per_100_iters=round(slope, 2),
-        flat=abs(100 * growth / first) <= FLAT_PCT,
+        # Judged only when both full windows fit after the warm-up (not in short runs).
+        flat=(abs(100 * growth / first) <= FLAT_PCT) if len(after) >= 2 * window else None,
         text_cache_entries=recs[-1]['text_cache_entries'] if recs else 0,
         text_cache_mb=round(recs[-1]['text_cache_mb'], 1) if recs else 0.0,
         text_cache_bound_mb=round(result.get('text_cache_bound_mb', 0.0), 1),
@@ -270,7 +271,8 @@ def print_table(rows: List[dict], unit: str) -> None:
                 if r.get('above_idle_ratio_vs_baseline') else '-')
         print(f'{r["model"]:<18}{r["iters"]:>6}{r["batch"]:>6}{r["peak_step_mb"]:>12.0f}'
               f'{r["peak_step_above_before_train_mb"]:>12.0f}{r["first_window_mb"]:>9.0f}'
-              f'{r["last_window_mb"]:>9.0f}{r["growth_pct"]:>8.2f}%{str(r["flat"]):>6}'
+              f'{r["last_window_mb"]:>9.0f}{r["growth_pct"]:>8.2f}%'
+              f'{"n/a" if r["flat"] is None else str(r["flat"]):>6}'
               f'{r["text_cache_mb"]:>10.1f}{ratio:>8}{idle:>8}{r["sec_per_iter"]:>8.2f}')
 
 
@@ -354,9 +356,10 @@ def main(argv: Optional[List[str]] = None) -> dict:
     print(f'\nTraining-step memory at the paper grid ({args.device}; peak = '
           f'{"max_memory_allocated" if args.device == "cuda" else "resident set"} '
           f'within a step; first/last = median peak of the first/last {args.window} '
-          f'iterations after {args.warmup} warm-up ones (fewer in short runs); flat = within '
-          f'{FLAT_PCT}%; above idle = peak minus memory before the first step; x base / idle x '
-          f'= peak / above-idle against the text-blind twin at the same batch)')
+          f'iterations after {args.warmup} warm-up ones (fewer in short runs, whose flatness is '
+          f'not judged: n/a); flat = within {FLAT_PCT}%; above idle = peak minus memory '
+          f'before the first step; x base / idle x = peak / above-idle against the '
+          f'text-blind twin at the same batch)')
     print_table(rows, unit)
     out = dict(benchmark='train_memory', device=args.device, machine=machine_info(args.device),
                versions=stack_versions(), flat_pct=FLAT_PCT, rows=rows,

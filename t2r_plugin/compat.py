@@ -229,11 +229,6 @@ def patch_mmengine_cpu_ddp() -> bool:
     return True
 
 
-def register_history_buffer_statistics() -> None:
-    """Kept for callers of the training tests' fixes: the restricted ``getattr`` already
-    accepts mmengine's default statistics in a fresh process (DEFAULT_HISTORY_STATISTICS)."""
-
-
 def apply_all() -> None:
     """Check the stack, then apply every compatibility fix (idempotent)."""
     check_stack()

@@ -6,11 +6,10 @@ The config is ``configs/demo/t-radarnet_demo_radar5.py`` (T-RadarNet at demo siz
 Talk2Radar dataset base), pointed at the synthetic set and cut to one iteration of one sample
 with ``--cfg-options``, as a user would; ``--resume`` then continues it to a second.
 
-Two documented CPU paths need fixes still pending in ``t2r_plugin.compat`` (see
-``tests/training/launch_fixes.py`` for the failures and the fixes): resuming in a fresh
-process (``--resume``) and ``--launcher pytorch --gpus 2``. While compat lacks the fix
-functions of the same names, these checks assert the known failure and end as xfail (a
-strict xfail for the launcher); they become ordinary checks once compat has them.
+Also checked, because both need ``t2r_plugin.compat`` on this stack: ``--resume`` in a fresh
+process (loading an mmengine checkpoint before any HistoryBuffer exists) and
+``--launcher pytorch --gpus 2`` on a CPU-only torch (mmengine's ``init_dist`` and DDP
+wrapper).
 """
 from __future__ import annotations
 
@@ -18,7 +17,6 @@ from pathlib import Path
 
 import pytest
 
-import t2r_plugin
 from tests.training.train_setup import (REPO, load_checkpoint, run_command, subprocess_env, tail,
                                         venv_bin)
 
@@ -26,10 +24,6 @@ pytestmark = pytest.mark.slow
 
 CONFIG = REPO / 'configs/demo/t-radarnet_demo_radar5.py'
 TIMEOUT_S = 300
-
-
-def pending(*fixes: str) -> bool:
-    return not all(hasattr(t2r_plugin.compat, f) for f in fixes)
 
 
 def user_env(threads: int) -> dict:
@@ -77,14 +71,6 @@ def test_mim_train_trains_a_repository_config_with_the_plugin_and_resumes(
 
     # `mim train ... --resume` in a fresh process continues from iter_1.pth.
     resumed = mim_train(synthetic_root, work_dir, 2, '--resume', cwd=tmp_path)
-    if pending('register_history_buffer_statistics'):
-        # Still broken (launch_fixes.py, fix 2): it must fail for that known reason, and the
-        # test turns into a full check as soon as t2r_plugin.compat has the fix.
-        assert resumed.returncode != 0, 'resume works: drop this branch'
-        assert "getattr(<class 'mmengine.logging.history_buffer.HistoryBuffer'>, 'min')" in \
-            resumed.stdout, tail(resumed.stdout)
-        pytest.xfail('a fresh process refuses mmengine checkpoints until t2r_plugin.compat '
-                     'registers the HistoryBuffer statistics (launch_fixes.py, fix 2)')
     assert resumed.returncode == 0, tail(resumed.stdout)
     assert f'Auto resumed from the latest checkpoint {work_dir / "iter_1.pth"}' in \
         resumed.stdout
@@ -92,10 +78,6 @@ def test_mim_train_trains_a_repository_config_with_the_plugin_and_resumes(
     assert_text_conditioned_checkpoint(work_dir / 'iter_2.pth', 2)
 
 
-@pytest.mark.xfail(pending('patch_mmengine_cpu_dist_init', 'patch_mmengine_cpu_ddp'),
-                   strict=True,
-                   reason="mmengine's pytorch launcher and DDP wrapper fail on a CPU-only torch "
-                          'until t2r_plugin.compat fixes them (launch_fixes.py, fixes 1 and 3)')
 def test_mim_train_pytorch_launcher_with_two_processes_on_cpu(synthetic_root, tmp_path):
     work_dir = tmp_path / 'mim'
     result = mim_train(synthetic_root, work_dir, 2, '--launcher', 'pytorch', '--gpus', '2',

@@ -8,8 +8,9 @@ schedule ``adamw-cosine-80e.py``; ``default_runtime.py``). Only the pillars are 
 (0.64 m: an 80 x 80 grid instead of the paper's 320 x 320) so that a step takes about a
 second on two shared CPU cores; every module and code path stays.
 
-Every config also imports ``tests.training.launch_fixes``: three fixes for mmengine on a
-CPU-only torch that belong in ``t2r_plugin.compat`` (see that module).
+Multi-process runs on CPU rely on ``t2r_plugin.compat`` (applied on ``import t2r_plugin``):
+mmengine's pytorch launcher and DDP wrapper on a CPU-only torch, and checkpoints loaded in a
+fresh process (``--resume``).
 """
 from __future__ import annotations
 
@@ -38,9 +39,8 @@ TRAIN_SCRIPT = Path(mmdet3d.__file__).parent / '.mim' / 'tools' / 'train.py'
 
 #: The random transforms of the base train pipeline (dropped by ``random_augment=False``).
 RANDOM_TRANSFORMS = ('PromptAwareRandomFlip3D', 'PromptAwareGlobalRotScaleTrans', 'PointShuffle')
-#: Modules test configs import besides the plugin.
+#: The module of `TrainingRecorderHook`, imported by the configs next to the plugin.
 RECORDER_MODULE = 'tests.training.recorder'
-FIXES_MODULE = 'tests.training.launch_fixes'
 
 
 def make_synthetic_root(root: Path, num_frames: int = 24, seed: int = 0,
@@ -128,7 +128,7 @@ def training_config(data_root: Path, work_dir: Path, *,
     cfg.default_hooks.checkpoint.max_keep_ckpts = -1
     cfg.randomness = dict(seed=seed, diff_rank_seed=False, deterministic=deterministic)
 
-    imports = ['t2r_plugin', FIXES_MODULE]
+    imports = ['t2r_plugin']
     if record:
         imports.append(RECORDER_MODULE)
         cfg.custom_hooks = [dict(type='TrainingRecorderHook', fail_at_iter=fail_at_iter,
@@ -236,14 +236,9 @@ def train_in_process(cfg: Config):
 
 
 def load_checkpoint(path: Path) -> dict:
-    """``torch.load`` of an mmengine checkpoint with ``weights_only=True`` (the default).
-
-    Imports `launch_fixes` first: until ``t2r_plugin.compat`` registers the HistoryBuffer
-    statistics itself, a process that has not created a HistoryBuffer yet cannot load one.
-    """
+    """``torch.load`` of an mmengine checkpoint with ``weights_only=True`` (torch's default;
+    ``t2r_plugin.compat`` allowlists exactly what mmengine pickles)."""
     import torch
-
-    import tests.training.launch_fixes  # noqa: F401
 
     return torch.load(path, map_location='cpu')
 
