@@ -135,3 +135,25 @@ def collate(dataset, indices) -> dict:
     """A data-loader batch (``inputs``, ``data_samples``) of the given dataset items."""
     from mmengine.dataset import pseudo_collate
     return pseudo_collate([dataset[i] for i in indices])
+
+
+# ---------------------------------------------------------------------- model options
+HEAD_DCN_CHOICES = ('auto', 'DCN', 'DCNTorch')
+HEAD_DCN_HELP = ("the CenterPoint separate head's deformable conv: mmcv's DCN kernel or "
+                 'DCNTorch (the same layer and parameters, PyTorch sampling); auto: DCN on '
+                 "CUDA, DCNTorch on CPU, where mmcv's kernel is ~7x slower (head_dcn.py)")
+
+
+def apply_head_dcn(model_cfg, head_dcn: str, device: str) -> Optional[str]:
+    """Set the conv type of a ``DCNSeparateHead`` in ``model_cfg`` (in place).
+
+    Returns the type used (``auto`` resolved for ``device``), or None when the head has no
+    deformable conv.
+    """
+    dcn = model_cfg.get('pts_bbox_head', {}).get('separate_head', {}).get('dcn_config')
+    if dcn is None:
+        return None
+    if head_dcn == 'auto':
+        head_dcn = 'DCN' if str(device).startswith('cuda') else 'DCNTorch'
+    dcn['type'] = head_dcn
+    return head_dcn

@@ -35,16 +35,16 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (ROOT, build_split, collate, default_device, machine_info,  # noqa: E402
-                    make_synthetic_set, medians, stack_versions, time_interleaved,
-                    write_json)
+from common import (HEAD_DCN_CHOICES, HEAD_DCN_HELP, ROOT, apply_head_dcn,  # noqa: E402
+                    build_split, collate, default_device, machine_info, make_synthetic_set,
+                    medians, stack_versions, time_interleaved, write_json)
 
 PAPER_CONFIG = 'projects/T-RadarNet/configs/t-radarnet_ggf-dfpn_4xb4-80e_talk2radar-radar5.py'
 TARGET_GGF_RATIO = 1.2
 VARIANTS = ('t-radarnet', 't-radarnet, text cached', 'text-blind')
 
 
-def build_models(config: str, device: str):
+def build_models(config: str, device: str, head_dcn: str = 'auto'):
     """The text-conditioned model and its text-blind twin with the same weights."""
     from mmengine.config import Config
     from mmengine.registry import init_default_scope
@@ -54,6 +54,7 @@ def build_models(config: str, device: str):
     from t2r_plugin.demo import text_blind
 
     cfg = Config.fromfile(str(ROOT / config))
+    cfg.head_dcn = apply_head_dcn(cfg.model, head_dcn, device)
     init_default_scope('mmdet3d')
     torch.manual_seed(0)
     text_model = MODELS.build(copy.deepcopy(cfg.model))
@@ -112,13 +113,15 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     parser.add_argument('--config', default=PAPER_CONFIG)
     parser.add_argument('--train-batch', type=int, default=4)
     parser.add_argument('--skip-train', action='store_true')
+    parser.add_argument('--head-dcn', default='auto', choices=HEAD_DCN_CHOICES,
+                        help=HEAD_DCN_HELP)
     parser.add_argument('--out', type=Path, default=None, help='results folder')
     args = parser.parse_args(argv)
     device = args.device
 
     from mmengine.optim import OptimWrapper
 
-    cfg, text_model, blind_model = build_models(args.config, device)
+    cfg, text_model, blind_model = build_models(args.config, device, args.head_dcn)
     with tempfile.TemporaryDirectory() as root:
         make_synthetic_set(root, frames=24, seed=0)
         val = build_split(cfg, root, 'val', 'test_dataloader')
@@ -171,7 +174,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
 
     header = f"{'task':<15}{'B':>3} {'variant':<26}{'ms':>10}{'x text-blind':>14}"
     print(f'\nT-RadarNet at the paper grid (320x320 pillars), device {device}, median of '
-          f'{args.reps}; frame of {num_points} points\n'
+          f'{args.reps}; frame of {num_points} points; head deformable conv {cfg.head_dcn}\n'
           f'{header}\n' + '-' * len(header))
     for r in rows:
         print(f"{r['task']:<15}{r['batch']:>3} {r['variant']:<26}{r['seconds'] * 1e3:>10.1f}"
@@ -184,7 +187,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
           + f' (target <= {TARGET_GGF_RATIO}x)')
 
     result = dict(
-        benchmark='model_speed', config=args.config, reps=args.reps,
+        benchmark='model_speed', config=args.config, reps=args.reps, head_dcn=cfg.head_dcn,
         machine=machine_info(device), versions=stack_versions(),
         params=dict(text_model=count_params(text_model),
                     text_encoder=count_params(text_model.text_encoder),

@@ -5,9 +5,12 @@ backbone once per frame and only the prompt encoder (one batch of K), GGF, neck 
 maps. The baseline is what a user would otherwise do: K ``model.test_step`` calls, one per
 prompt. Both run the paper's T-RadarNet (``--config``) on one frame of a small synthetic set,
 K = 1, 4, 8, 16 (``--ks``), in turns, median of ``--reps``; the outputs are checked to agree.
-Target: >= 2x at K = 8.
+Target: >= 2x at K = 8. ``--checkpoint`` loads trained weights (e.g. those of ``t2r demo``
+with ``--config configs/demo/t-radarnet_demo_radar5.py``); without it the weights are the
+config's initialisation.
 
     python benchmarks/multi_prompt.py [--device cpu|cuda] [--reps 5] [--ks 1 4 8 16]
+        [--config CONFIG] [--checkpoint CKPT] [--head-dcn auto|DCN|DCNTorch]
 """
 from __future__ import annotations
 
@@ -22,9 +25,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (build_split, collate, default_device, machine_info,  # noqa: E402
-                    make_synthetic_set, medians, stack_versions, time_interleaved,
-                    write_json)
+from common import (HEAD_DCN_CHOICES, HEAD_DCN_HELP, build_split, collate,  # noqa: E402
+                    default_device, machine_info, make_synthetic_set, medians,
+                    stack_versions, time_interleaved, write_json)
 from model_speed import PAPER_CONFIG, build_models  # noqa: E402
 
 TARGET_K, TARGET_SPEEDUP = 8, 2.0
@@ -55,11 +58,17 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     parser.add_argument('--reps', type=int, default=5)
     parser.add_argument('--ks', type=int, nargs='+', default=[1, 4, 8, 16])
     parser.add_argument('--config', default=PAPER_CONFIG)
+    parser.add_argument('--checkpoint', default=None, help='trained weights of --config')
+    parser.add_argument('--head-dcn', default='auto', choices=HEAD_DCN_CHOICES,
+                        help=HEAD_DCN_HELP)
     parser.add_argument('--out', type=Path, default=None, help='results folder')
     args = parser.parse_args(argv)
     device = args.device
 
-    cfg, model, _ = build_models(args.config, device)
+    cfg, model, _ = build_models(args.config, device, args.head_dcn)
+    if args.checkpoint:
+        from mmengine.runner import load_checkpoint
+        load_checkpoint(model, args.checkpoint, map_location=device, strict=True)
     model.eval()
     with tempfile.TemporaryDirectory() as root:
         make_synthetic_set(root, frames=24, seed=0, prompts_per_frame=3)
@@ -95,8 +104,10 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
 
     header = (f"{'K':>3}{'predict_prompts ms':>20}{'K single calls ms':>19}{'speed-up':>10}"
               f"{'ms / prompt':>13}{'max|d score|':>14}")
-    print(f'\nMulti-prompt amortization, {Path(args.config).name}, device {device}, median of '
-          f'{args.reps}; frame of {num_points} points\n{header}\n' + '-' * len(header))
+    weights = Path(args.checkpoint).name if args.checkpoint else 'initial weights'
+    print(f'\nMulti-prompt amortization, {Path(args.config).name} ({weights}, head deformable '
+          f'conv {cfg.head_dcn}), device {device}, median of {args.reps}; frame of {num_points} '
+          f'points\n{header}\n' + '-' * len(header))
     for r in rows:
         print(f"{r['k']:>3}{r['predict_prompts_s'] * 1e3:>20.1f}{r['single_calls_s'] * 1e3:>19.1f}"
               f"{r['speedup']:>9.2f}x{r['per_prompt_ms']:>13.1f}{r['max_score_diff']:>14.1e}")
@@ -109,7 +120,8 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
               f'(target >= {TARGET_SPEEDUP}x); outputs '
               + ('agree' if agree else 'DIFFER (max|d score| > 1e-4 or other box counts)'))
 
-    result = dict(benchmark='multi_prompt', config=args.config, reps=args.reps,
+    result = dict(benchmark='multi_prompt', config=args.config, checkpoint=args.checkpoint,
+                  head_dcn=cfg.head_dcn, reps=args.reps,
                   machine=machine_info(device), versions=stack_versions(),
                   frame_points=num_points, rows=rows, target=dict(k=TARGET_K,
                                                                   speedup=TARGET_SPEEDUP),

@@ -50,8 +50,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (ROOT, default_device, machine_info, make_synthetic_set,  # noqa: E402
-                    stack_versions, write_json)
+from common import (HEAD_DCN_CHOICES, HEAD_DCN_HELP, ROOT, apply_head_dcn,  # noqa: E402
+                    default_device, machine_info, make_synthetic_set, stack_versions,
+                    write_json)
 
 MODELS = {
     't-radarnet': ('configs/_base_/models/t-radarnet.py', True),
@@ -166,8 +167,12 @@ def _cache_bytes(cache) -> int:
 
 # ---------------------------------------------------------------------- one variant
 def variant_config(model: str, data_root: str, work_dir: str, iters: int, batch: int,
-                   seed: int):
-    """The Runner config of ``model`` (a key of `MODELS`) on the synthetic set."""
+                   seed: int, head_dcn: Optional[str] = None):
+    """The Runner config of ``model`` (a key of `MODELS`) on the synthetic set.
+
+    ``head_dcn`` (``'DCN'`` or ``'DCNTorch'``, see `common.apply_head_dcn`) replaces the conv
+    type of a ``DCNSeparateHead``; None keeps the config's.
+    """
     from mmengine.config import Config
 
     from t2r_plugin.demo import text_blind
@@ -179,6 +184,8 @@ def variant_config(model: str, data_root: str, work_dir: str, iters: int, batch:
     cfg = Config.fromfile(str(stub))
     if not with_text:
         cfg.model = text_blind(cfg.model)
+    if head_dcn:
+        apply_head_dcn(cfg.model, head_dcn, 'cpu')
     loader = cfg.train_dataloader
     loader.update(batch_size=batch, num_workers=0, persistent_workers=False)
     loader.dataset.data_root = data_root
@@ -200,7 +207,7 @@ def variant_config(model: str, data_root: str, work_dir: str, iters: int, batch:
 
 
 def run_variant(model: str, data_root: str, work_dir: str, iters: int, batch: int,
-                seed: int) -> dict:
+                seed: int, head_dcn: Optional[str] = None) -> dict:
     """Train ``iters`` iterations of ``model`` here; returns its per-iteration records."""
     import t2r_plugin  # noqa: F401  (registers the plugin)
     from mmengine.runner import Runner
@@ -209,7 +216,7 @@ def run_variant(model: str, data_root: str, work_dir: str, iters: int, batch: in
     gc.collect()  # the previous variant's runner (CUDA runs share the process)
     if torch.cuda.is_available():
         torch.cuda.empty_cache()
-    cfg = variant_config(model, data_root, work_dir, iters, batch, seed)
+    cfg = variant_config(model, data_root, work_dir, iters, batch, seed, head_dcn)
     runner = Runner.from_cfg(cfg)
     runner.train()
     hook = next(h for h in runner.hooks if type(h).__name__ == 'TrainMemoryHook')
@@ -302,16 +309,20 @@ def main(argv: Optional[List[str]] = None) -> dict:
     parser.add_argument('--window', type=int, default=20)
     parser.add_argument('--frames', type=int, default=100)
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--head-dcn', default='auto', choices=HEAD_DCN_CHOICES,
+                        help=HEAD_DCN_HELP)
     parser.add_argument('--out', type=Path, default=None, help='results folder')
     parser.add_argument('--worker', help=argparse.SUPPRESS)  # MODEL:DATA_ROOT:RESULT_FILE
     args = parser.parse_args(argv)
     iters_for = parse_per_model('--iters-for', args.iters_for)
+    if args.head_dcn == 'auto':  # resolved here so that the workers get the same type
+        args.head_dcn = 'DCN' if args.device == 'cuda' else 'DCNTorch'
     batch_for = parse_per_model('--batch-for', args.batch_for)
 
     if args.worker:  # one CPU variant in its own process
         model, data_root, result_file = args.worker.split(':')
         result = run_variant(model, data_root, str(Path(result_file).with_suffix('')),
-                             args.iters, args.batch, args.seed)
+                             args.iters, args.batch, args.seed, args.head_dcn)
         Path(result_file).write_text(json.dumps(result))
         return result
 
@@ -329,11 +340,12 @@ def main(argv: Optional[List[str]] = None) -> dict:
             print(f'== {model}: {iters} iterations, batch {batch}, {args.device}', flush=True)
             if args.device == 'cuda':
                 results.append(run_variant(model, root, os.path.join(tmp, model), iters,
-                                           batch, args.seed))
+                                           batch, args.seed, args.head_dcn))
                 continue
             result_file = os.path.join(tmp, f'{model}.json')
             cmd = [sys.executable, __file__, '--worker', f'{model}:{root}:{result_file}',
-                   '--batch', str(batch), '--seed', str(args.seed), '--iters', str(iters)]
+                   '--batch', str(batch), '--seed', str(args.seed), '--iters', str(iters),
+                   '--head-dcn', args.head_dcn]
             proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
                 raise SystemExit(f'{model} failed:\n' + proc.stdout[-3000:] +
@@ -360,9 +372,10 @@ def main(argv: Optional[List[str]] = None) -> dict:
           f'not judged: n/a); flat = within {FLAT_PCT}%; above idle = peak minus memory '
           f'before the first step; x base / idle x = peak / above-idle against the '
           f'text-blind twin at the same batch)')
+    print(f'T-RadarNet head deformable conv: {args.head_dcn}')
     print_table(rows, unit)
     out = dict(benchmark='train_memory', device=args.device, machine=machine_info(args.device),
-               versions=stack_versions(), flat_pct=FLAT_PCT, rows=rows,
+               versions=stack_versions(), flat_pct=FLAT_PCT, head_dcn=args.head_dcn, rows=rows,
                per_iteration={r['model']: r['records'] for r in results},
                command=' '.join([Path(sys.executable).name, 'benchmarks/train_memory.py'] +
                                 (argv if argv is not None else sys.argv[1:])))

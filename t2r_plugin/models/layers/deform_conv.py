@@ -11,9 +11,10 @@ replacements registered as ``'DCNTorch'`` and ``'DCNv2Torch'``:
   random-number use of the constructor, ``init_weights``/``init_offset``, the
   state-dict version and its key upgrade, and ``isinstance`` checks are
   exactly mmcv's; state dicts load in both directions;
-* only ``forward`` differs: the sampling is
-  :func:`t2r_plugin.models.necks.dcnv3.deform_sample` (``F.grid_sample``) and
-  the weights are applied as one batched matmul, which gives mmcv's result
+* only ``forward`` differs: it is
+  :func:`t2r_plugin.models.necks.dcnv3.modulated_deform_conv2d_pytorch`
+  (sampling with ``F.grid_sample``, the weights applied as one batched matmul;
+  without a mask for ``DCNTorch``), which gives mmcv's result
   and gradients (tests/models/test_deform_conv_layers.py).
 
 Semantics follow mmcv exactly: ``groups`` are convolution groups (``weight``
@@ -31,25 +32,14 @@ Note for ``DCNSeparateHead``: its ``init_cfg`` is ``Kaiming`` on every
 Kaiming-initialised, not zero; ``DCNv2`` re-zeroes them in its
 ``init_weights``. Both layers here inherit that behaviour unchanged.
 """
-from typing import Sequence, Tuple, Union
-
 import torch
 from mmcv.ops import DeformConv2dPack, ModulatedDeformConv2dPack
 from mmengine.registry import MODELS
 from torch import Tensor
 
-from ..necks.dcnv3 import deform_sample, modulated_deform_conv2d_pytorch
+from ..necks.dcnv3 import IntPair, modulated_deform_conv2d_pytorch
 
 __all__ = ['DCNTorch', 'DCNv2Torch', 'deform_conv2d_pytorch']
-
-IntPair = Union[int, Sequence[int]]
-
-
-def _as_pair(value: IntPair) -> Tuple[int, int]:
-    if isinstance(value, int):
-        return value, value
-    first, second = value
-    return int(first), int(second)
 
 
 def deform_conv2d_pytorch(x: Tensor,
@@ -73,35 +63,8 @@ def deform_conv2d_pytorch(x: Tensor,
     Returns:
         Tensor: ``(B, Cout, Ho, Wo)``.
     """
-    if x.dim() != 4:
-        raise ValueError(f'deform_conv2d_pytorch: input must be '
-                         f'(B, C, H, W), got {tuple(x.shape)}')
-    b, cin, h, w = x.shape
-    cout, kh, kw = weight.shape[0], weight.shape[2], weight.shape[3]
-    k = kh * kw
-    (sh, sw), (ph, pw) = _as_pair(stride), _as_pair(padding)
-    dh, dw = _as_pair(dilation)
-    ho = (h + 2 * ph - dh * (kh - 1) - 1) // sh + 1
-    wo = (w + 2 * pw - dw * (kw - 1) - 1) // sw + 1
-    want = (b, deform_groups * k * 2, ho, wo)
-    if ho < 1 or wo < 1 or tuple(offset.shape) != want:
-        raise ValueError(f'deform_conv2d_pytorch: offset must have shape '
-                         f'(B, deform_groups*K*2, Ho, Wo) = {want} for input '
-                         f'{tuple(x.shape)}, got {tuple(offset.shape)}')
-    if cin % deform_groups:
-        raise ValueError(f'deform_conv2d_pytorch: {cin} input channels '
-                         f'cannot be split into {deform_groups} deform_groups')
-    if weight.shape[1] * groups != cin or cout % groups:
-        raise ValueError(f'deform_conv2d_pytorch: weight '
-                         f'{tuple(weight.shape)} does not fit {cin} input '
-                         f'channels in {groups} groups')
-    # (B * dg, Cin / dg, K, HoWo); the dg channel blocks are contiguous, so
-    # this is (B, Cin, K, HoWo), i.e. im2col columns in weight's order.
-    samples = deform_sample(x, offset, (kh, kw), stride, padding, dilation,
-                            deform_groups)
-    cols = samples.reshape(b, groups, (cin // groups) * k, ho * wo)
-    out = torch.matmul(weight.reshape(groups, cout // groups, -1), cols)
-    return out.reshape(b, cout, ho, wo)
+    return modulated_deform_conv2d_pytorch(x, offset, None, weight, None, stride, padding,
+                                           dilation, groups, deform_groups)
 
 
 def _check_deform_groups(layer: torch.nn.Module) -> None:

@@ -58,7 +58,7 @@ def _out_size(size: int, kernel: int, stride: int, padding: int,
     return (size + 2 * padding - dilation * (kernel - 1) - 1) // stride + 1
 
 
-def _check_inputs(x: Tensor, offset: Tensor, mask: Tensor,
+def _check_inputs(x: Tensor, offset: Tensor, mask: Optional[Tensor],
                   kernel_size: Tuple[int, int], stride: Tuple[int, int],
                   padding: Tuple[int, int], dilation: Tuple[int, int],
                   groups: int) -> Tuple[int, int]:
@@ -83,7 +83,7 @@ def _check_inputs(x: Tensor, offset: Tensor, mask: Tensor,
         raise ValueError(f'deformable conv: offset must have shape '
                          f'{want_offset} (B, groups*K*2, Ho, Wo), '
                          f'got {tuple(offset.shape)}')
-    if tuple(mask.shape) != want_mask:
+    if mask is not None and tuple(mask.shape) != want_mask:
         raise ValueError(f'deformable conv: mask must have shape {want_mask} '
                          f'(B, groups*K, Ho, Wo), got {tuple(mask.shape)}')
     return ho, wo
@@ -195,7 +195,7 @@ def dcnv3_core(x: Tensor,
 
 def modulated_deform_conv2d_pytorch(x: Tensor,
                                     offset: Tensor,
-                                    mask: Tensor,
+                                    mask: Optional[Tensor],
                                     weight: Tensor,
                                     bias: Optional[Tensor] = None,
                                     stride: IntPair = 1,
@@ -205,10 +205,12 @@ def modulated_deform_conv2d_pytorch(x: Tensor,
                                     deform_groups: int = 1) -> Tensor:
     """DCNv2 (one weight per kernel point), same maths as mmcv's op.
 
+    With ``mask=None`` it is DCNv1 (mmcv's ``deform_conv2d``: unmodulated samples).
+
     Args:
         x (Tensor): ``(B, Cin, H, W)``.
         offset (Tensor): ``(B, deform_groups*K*2, Ho, Wo)``.
-        mask (Tensor): ``(B, deform_groups*K, Ho, Wo)``.
+        mask (Tensor, optional): ``(B, deform_groups*K, Ho, Wo)``; None: no modulation.
         weight (Tensor): ``(Cout, Cin // groups, kh, kw)``.
         bias (Tensor, optional): ``(Cout,)``.
         stride, padding, dilation: Of the regular kernel.
@@ -229,7 +231,8 @@ def modulated_deform_conv2d_pytorch(x: Tensor,
                          f'not fit {cin} input channels in {groups} groups')
     k = ks[0] * ks[1]
     samples = deform_sample(x, offset, ks, st, pd, dl, deform_groups)
-    cols = samples * mask.reshape(b * deform_groups, 1, k, ho * wo)
+    cols = samples if mask is None else \
+        samples * mask.reshape(b * deform_groups, 1, k, ho * wo)
     # (B, Cin*K, HoWo) with (channel, kernel point) order, as in weight.
     cols = cols.reshape(b, groups, (cin // groups) * k, ho * wo)
     out = torch.matmul(weight.reshape(groups, cout // groups, -1), cols)
