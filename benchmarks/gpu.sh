@@ -31,12 +31,12 @@ run() {  # run <seconds> <script> [args...]
   [ "$rc" -eq 0 ] || status=1
 }
 
-if [ -f benchmarks/ggf_aggregation.py ]; then run 60 benchmarks/ggf_aggregation.py --reps 10; fi
+run 60 benchmarks/ggf_aggregation.py --reps 10
 run 60 benchmarks/deformable_conv.py --reps 10
-if [ -f benchmarks/head_dcn.py ]; then run 45 benchmarks/head_dcn.py --reps 10; fi
-run 120 benchmarks/model_speed.py --reps 20
-run 90 benchmarks/multi_prompt.py --reps 10 --ks 1 4 8 16
-if [ -f benchmarks/train_memory.py ]; then run 60 benchmarks/train_memory.py; fi
+run 45 benchmarks/head_dcn.py --reps 10
+run 100 benchmarks/model_speed.py --reps 20
+run 75 benchmarks/multi_prompt.py --reps 10 --ks 1 4 8 16
+run 120 benchmarks/train_memory.py --iters 200   # both variants, batch 4, paper grid
 
 if [ -n "${OUT:-}" ]; then cp benchmarks/results/*cuda*.json "$LOG" "$OUT"/ 2>/dev/null; fi
 echo "gpu.sh done in $SECONDS s (status $status)" | tee -a "$LOG"

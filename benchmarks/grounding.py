@@ -17,7 +17,7 @@ velocity) and per depth bin. A text-blind detector cannot tell which objects a p
 so it must lose to a grounded one on the referent-only ground truth. ``--reps`` repeats every
 training with another seed (figures: median over seeds).
 
-    python benchmarks/grounding.py [--frames 3334] [--iters 2000] [--variants ...]
+    python benchmarks/grounding.py [--frames 3334] [--iters 1000] [--variants ...]
     python benchmarks/grounding.py --frames 60 --iters 20 --val-samples 24   # smoke size
 """
 from __future__ import annotations
@@ -67,8 +67,14 @@ def strip(metrics: Dict[str, float]) -> Dict[str, float]:
 
 
 def breakdown_keys(metrics: Dict[str, float]) -> List[str]:
-    """The mAP keys of the prompt-type and depth breakdowns, in the metric's order."""
-    return [k for k in metrics if k.endswith('/mAP_3d_R11') and k.count('/') >= 2]
+    """The mAP keys of the prompt-type and depth breakdowns, in the metric's order; groups
+    without ground truth (e.g. no referent beyond 50 m) are left out."""
+    def has_gt(key: str) -> bool:
+        group = key[:-len('/mAP_3d_R11')]
+        return sum(v for k, v in metrics.items()
+                   if k.startswith(group + '/') and k.endswith('_num_gt')) > 0
+    return [k for k in metrics
+            if k.endswith('/mAP_3d_R11') and k.count('/') >= 2 and has_gt(k)]
 
 
 def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
@@ -80,7 +86,9 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     parser.add_argument('--frames', type=int, default=3334,
                         help='synthetic frames (60 %% of them train)')
     parser.add_argument('--prompts-per-frame', type=int, default=3)
-    parser.add_argument('--iters', type=int, default=2000, help='training iterations, batch 4')
+    parser.add_argument('--iters', type=int, default=1000,
+                        help='training iterations, batch 4 (1000: about 2/3 of an epoch of the '
+                             '~6,000 training prompts)')
     parser.add_argument('--val-samples', type=int, default=None,
                         help='evaluate the first N validation prompts only')
     parser.add_argument('--variants', nargs='+', default=list(FUSIONS), choices=list(FUSIONS))
@@ -141,7 +149,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     col = 13
     header = f"{'3D AP R11 (median of ' + str(args.reps) + ')':<34}" + ''.join(
         f'{n:>{col}}' for n in args.variants)
-    print(f'\nGrounding on held-out synthetic prompts ({first.get("num_samples", "?")} val '
+    print(f'\nGrounding on held-out synthetic prompts ({int(first.get("num_samples", 0))} val '
           f'samples), {args.iters} iterations x batch 4, device {args.device}\n{header}\n'
           + '-' * len(header))
     for key in rows:

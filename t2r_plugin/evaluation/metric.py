@@ -247,15 +247,20 @@ class Talk2RadarMetric(BaseMetric):
 
     @staticmethod
     def _breakdown_table(keys: Sequence[str], metrics: Dict[str, float], what: str) -> str:
-        lines = [f'3D AP (R11) by {what}:', f"{'':<28}" + ''.join(f'{c:>12}' for c in
-                                                                 EVAL_CLASSES + ('mean',))]
+        header = ''.join(f'{c:>12}' for c in EVAL_CLASSES + ('mean',))
+        lines = [f'3D AP (R11) by {what}:', f"{'':<28}" + header]
         for key in keys:
             if f'{key}/mAP_3d_R11' not in metrics:
                 lines.append(f'{key:<28}' + f"{'(no samples)':>12}")
                 continue
-            vals = [metrics[f'{key}/{c}_3d_R11'] for c in EVAL_CLASSES]
-            vals.append(metrics[f'{key}/mAP_3d_R11'])
-            lines.append(f'{key:<28}' + ''.join(f'{v:>12.2f}' for v in vals))
+            # A class without ground truth in the group scores 0 (devkit convention); the
+            # table shows '-' so that it does not read as a failed detection.
+            has_gt = [metrics.get(f'{key}/{c}_num_gt', 1) > 0 for c in EVAL_CLASSES]
+            vals = [metrics[f'{key}/{c}_3d_R11'] if ok else None
+                    for c, ok in zip(EVAL_CLASSES, has_gt)]
+            vals.append(metrics[f'{key}/mAP_3d_R11'] if any(has_gt) else None)
+            lines.append(f'{key:<28}' + ''.join('{:>12}'.format('-') if v is None
+                                                else f'{v:>12.2f}' for v in vals))
         return '\n'.join(lines)
 
     def _file_names(self, infos: Sequence[dict]) -> List[str]:

@@ -141,6 +141,17 @@ def test_metric_equals_label_folder_evaluation_and_has_breakdowns(tmp_path):
     for key in ('0-10m', '10-20m', '30-40m', '40-50m', '50+m'):
         assert f'Talk2Radar/EAA/depth_{key}/mAP_3d_R11' in res
 
+    # The logged table: no ground truth beyond 45 m here, so the 50+m row is '-' (its 0.0
+    # figures follow the devkit convention and must not read as failed detections).
+    assert res['Talk2Radar/EAA/depth_50+m/Car_num_gt'] == 0
+    metrics = {k[len('Talk2Radar/'):]: v for k, v in res.items()}
+    from t2r_plugin.evaluation.metric import Talk2RadarMetric
+    lines = Talk2RadarMetric._breakdown_table(['EAA/depth_20-30m', 'EAA/depth_50+m'], metrics,
+                                              'depth').splitlines()
+    assert lines[-1].split() == ['EAA/depth_50+m', '-', '-', '-', '-']
+    assert lines[-2].split()[1:] == [f"{metrics[f'EAA/depth_20-30m/{c}_3d_R11']:.2f}"
+                                     for c in ('Car', 'Pedestrian', 'Cyclist', 'mAP')]
+
 
 def test_metric_equals_official_devkit_on_written_files(tmp_path, monkeypatch):
     pytest.importorskip('vod.evaluation')
