@@ -144,6 +144,13 @@ HEAD_DCN_HELP = ("the CenterPoint separate head's deformable conv: mmcv's DCN ke
                  "CUDA, DCNTorch on CPU, where mmcv's kernel is ~7x slower (head_dcn.py)")
 
 
+def resolve_head_dcn(head_dcn: str, device: str) -> str:
+    """``'auto'`` -> ``'DCN'`` on CUDA, ``'DCNTorch'`` elsewhere; other values unchanged."""
+    if head_dcn != 'auto':
+        return head_dcn
+    return 'DCN' if str(device).startswith('cuda') else 'DCNTorch'
+
+
 def apply_head_dcn(model_cfg, head_dcn: str, device: str) -> Optional[str]:
     """Set the conv type of a ``DCNSeparateHead`` in ``model_cfg`` (in place).
 
@@ -153,7 +160,5 @@ def apply_head_dcn(model_cfg, head_dcn: str, device: str) -> Optional[str]:
     dcn = model_cfg.get('pts_bbox_head', {}).get('separate_head', {}).get('dcn_config')
     if dcn is None:
         return None
-    if head_dcn == 'auto':
-        head_dcn = 'DCN' if str(device).startswith('cuda') else 'DCNTorch'
-    dcn['type'] = head_dcn
-    return head_dcn
+    dcn['type'] = resolve_head_dcn(head_dcn, device)
+    return dcn['type']

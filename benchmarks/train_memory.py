@@ -51,8 +51,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import (HEAD_DCN_CHOICES, HEAD_DCN_HELP, ROOT, apply_head_dcn,  # noqa: E402
-                    default_device, machine_info, make_synthetic_set, stack_versions,
-                    write_json)
+                    default_device, machine_info, make_synthetic_set, resolve_head_dcn,
+                    stack_versions, write_json)
 
 MODELS = {
     't-radarnet': ('configs/_base_/models/t-radarnet.py', True),
@@ -185,7 +185,7 @@ def variant_config(model: str, data_root: str, work_dir: str, iters: int, batch:
     if not with_text:
         cfg.model = text_blind(cfg.model)
     if head_dcn:
-        apply_head_dcn(cfg.model, head_dcn, 'cpu')
+        apply_head_dcn(cfg.model, head_dcn, default_device())
     loader = cfg.train_dataloader
     loader.update(batch_size=batch, num_workers=0, persistent_workers=False)
     loader.dataset.data_root = data_root
@@ -315,8 +315,8 @@ def main(argv: Optional[List[str]] = None) -> dict:
     parser.add_argument('--worker', help=argparse.SUPPRESS)  # MODEL:DATA_ROOT:RESULT_FILE
     args = parser.parse_args(argv)
     iters_for = parse_per_model('--iters-for', args.iters_for)
-    if args.head_dcn == 'auto':  # resolved here so that the workers get the same type
-        args.head_dcn = 'DCN' if args.device == 'cuda' else 'DCNTorch'
+    # Resolved here so that the CPU workers (which hide the GPU) get the same type.
+    args.head_dcn = resolve_head_dcn(args.head_dcn, args.device)
     batch_for = parse_per_model('--batch-for', args.batch_for)
 
     if args.worker:  # one CPU variant in its own process
