@@ -2,6 +2,8 @@
 # Both first run scripts/setup.sh, which is idempotent and caches the mmcv wheel.
 VENV ?= .venv
 PYTEST_ARGS ?=
+# Test workers (pytest-xdist): the machines have 2 cores; TEST_WORKERS=0 runs in one process.
+TEST_WORKERS ?= 2
 
 .PHONY: setup demo test test-fast lint format
 
@@ -12,11 +14,11 @@ demo: setup
 	$(VENV)/bin/t2r demo
 
 test: setup
-	$(VENV)/bin/python -m pytest tests $(PYTEST_ARGS)
+	$(VENV)/bin/python -m pytest tests -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 # Everything but the end-to-end runs marked slow.
 test-fast: setup
-	$(VENV)/bin/python -m pytest tests -m "not slow" $(PYTEST_ARGS)
+	$(VENV)/bin/python -m pytest tests -m "not slow" -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
 # The linter and the formatter check (rules in pyproject.toml [tool.ruff]); CI runs it first.
 lint: setup
