@@ -5,7 +5,7 @@ val / test frames, ``--prompts-per-frame`` prompts each, so the default 3,334 fr
 2,000 training frames), then trains, for the same budget (``--iters`` iterations, batch 4,
 same seed, same data order), with mmengine's Runner:
 
-* ``t-radarnet``: the demo-size T-RadarNet (``t2r_plugin.demo.DEMO_CONFIG``: the
+* ``t-radarnet``: the demo-size T-RadarNet (``t2r_plugin.config_files.DEMO_CONFIG``: the
   paper's architecture, 0.32 m pillars, 32/64/128 channels) with GGF on every stage;
 * ``text-blind``: the same detector without text (``t2r_plugin.demo.text_blind``);
 * ``no-text``: that text-blind detector trained on every object instead of the referents:
@@ -189,8 +189,8 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     args = parser.parse_args(argv)
     if args.device == 'cpu':
         os.environ['CUDA_VISIBLE_DEVICES'] = ''  # before mmengine looks for a GPU
-    from t2r_plugin.datasets.errors import Talk2RadarDataError
     from t2r_plugin.demo import DEMO_CONFIG, train_and_evaluate
+    from t2r_plugin.errors import InvalidInputError
 
     start = time.time()
     tmp = None
@@ -240,7 +240,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
             )
             try:
                 metrics = strip(train_and_evaluate(cfg))
-            except (Talk2RadarDataError, FloatingPointError) as err:
+            except (InvalidInputError, FloatingPointError) as err:
                 # A diverged model (NaN/inf boxes) is a result, not a crash of the benchmark:
                 # record it and go on with the other variants.
                 print(f'[grounding] {name} (seed {seed}) FAILED: {err}', flush=True)

@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from t2r_plugin.io.kitti import KittiObject, format_label_line, observation_angle
+from t2r_plugin.io.geometry import observation_angle
+from t2r_plugin.io.kitti import KittiObject, format_label_line
 
 RESULTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'results')
 CLASSES = ('Car', 'Pedestrian', 'Cyclist')
@@ -178,7 +179,7 @@ def run_devkit(gt_dir: str, pred_dir: str):
 
 
 def run_ours(gt_dir: str, pred_dir: str):
-    from t2r_plugin.evaluation.vod_eval import evaluate_label_folders
+    from t2r_plugin.evaluation.functional.vod_eval import evaluate_label_folders
 
     start = time.perf_counter()
     res = evaluate_label_folders(gt_dir, pred_dir)

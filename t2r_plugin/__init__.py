@@ -4,42 +4,31 @@ Importing the package is light: it imports no torch, mmcv, mmengine, mmdet3d or 
 so the command line (``t2r --help``, ``t2r eval``, ``t2r synth``, ``t2r create-data``) starts
 at once. Configs still load the plugin with one line,
 ``custom_imports = dict(imports=['t2r_plugin'])``, and every plugin module is registered into
-mmdet3d's registries before a config needs it:
-
-* if ``mmdet3d.registry`` is already imported (the config / ``custom_imports`` case, or a
-  script that imported mmdet3d first), :mod:`t2r_plugin.registration` is imported at once;
-* otherwise ``t2r_plugin.registration`` is added to the lazy-import ``locations`` of mmdet3d's
-  registries (and of mmengine's root ``MODELS``, where ``DCNTorch`` / ``DCNv2Torch`` live) as
-  soon as those registries are created. mmengine imports a registry's locations on its first
-  ``get`` / ``build``, which is how mmdet3d registers its own modules, so the first config
-  built through them registers the plugin (and applies :mod:`t2r_plugin.compat`).
+mmdet3d's registries before a config needs it (at once if mmdet3d's registries exist, else
+on their first use: :mod:`t2r_plugin.lazy`).
 
 ``import t2r_plugin.registration`` (or ``custom_imports = dict(imports=
 ['t2r_plugin.registration'])``) registers everything eagerly. Subpackages are imported on
 first attribute access (``t2r_plugin.models``, ``t2r_plugin.datasets``, ...).
 """
 
-import importlib
-import importlib.abc
-import sys
-from typing import Callable, Dict, Iterable, List, Tuple
+from t2r_plugin.lazy import lazy_attributes, set_up_registration
 
 __version__ = '0.1.0'
-
-#: The module whose import registers every plugin module (see :mod:`t2r_plugin.registration`).
-REGISTRATION_MODULE = 't2r_plugin.registration'
 
 _SUBMODULES = frozenset(
     {
         'apis',
         'cli',
         'compat',
+        'config_files',
         'datasets',
         'demo',
         'engine',
         'errors',
         'evaluation',
         'io',
+        'lazy',
         'models',
         'registration',
         'testing',
@@ -47,150 +36,10 @@ _SUBMODULES = frozenset(
     }
 )
 
-__all__ = ['__version__', 'REGISTRATION_MODULE', 'lazy_attributes', 'registration_pending']
-
-
-def lazy_attributes(package: str, exports: Dict[str, str]) -> Tuple[Callable, Callable]:
-    """A PEP 562 ``(__getattr__, __dir__)`` pair importing ``exports`` on first access.
-
-    Args:
-        package: The package's ``__name__``.
-        exports: Public name -> module that defines it (a name that is itself a module of the
-            package maps to that module).
-
-    Returns:
-        The two functions, to be bound to ``__getattr__`` and ``__dir__`` of the package.
-    """
-    namespace = sys.modules[package].__dict__
-
-    def __getattr__(name: str):
-        module = exports.get(name)
-        if module is None:
-            raise AttributeError(f'module {package!r} has no attribute {name!r}')
-        imported = importlib.import_module(module)
-        value = imported if module == f'{package}.{name}' else getattr(imported, name)
-        namespace[name] = value
-        return value
-
-    def __dir__() -> List[str]:
-        return sorted(set(namespace) | set(exports))
-
-    return __getattr__, __dir__
-
+__all__ = ['__version__']
 
 __getattr__, __dir__ = lazy_attributes(
     __name__, {name: f'{__name__}.{name}' for name in _SUBMODULES}
 )
 
-
-# ------------------------------------------------------------------------ lazy registration
-
-
-def _mmdet3d_registries(module) -> List:
-    """The registries defined by ``mmdet3d.registry`` (scope ``mmdet3d``)."""
-    registry_cls = sys.modules['mmengine.registry'].Registry
-    return [
-        reg
-        for reg in vars(module).values()
-        if isinstance(reg, registry_cls) and reg.scope == 'mmdet3d'
-    ]
-
-
-def _mmengine_registries(module) -> List:
-    """Mmengine's root ``MODELS`` and ``RUNNERS``.
-
-    ``MODELS`` holds mmcv's conv layers and ``DCNTorch`` / ``DCNv2Torch`` / ``DCNAuto``;
-    ``RUNNERS`` ``Talk2RadarRunner``, which mmdet3d's tools look up before a scope is set.
-    """
-    return [module.MODELS, module.RUNNERS]
-
-
-def _attach(registries: Iterable) -> None:
-    """Name the registration module in the lazy-import locations of ``registries``.
-
-    A registry that already imported its locations will not import them again, so then the
-    registration happens at once.
-    """
-    late = False
-    for reg in registries:
-        if REGISTRATION_MODULE not in reg._locations:
-            # a new list: mmengine's ``locations=[]`` default is shared between registries
-            reg._locations = [*reg._locations, REGISTRATION_MODULE]
-        late = late or reg._imported
-    if late:
-        importlib.import_module(REGISTRATION_MODULE)
-
-
-class _CallbackLoader(importlib.abc.Loader):
-    """Wraps a module's loader to call ``callback(module)`` once the module has executed."""
-
-    def __init__(self, loader, callback: Callable) -> None:
-        self._loader = loader
-        self._callback = callback
-
-    def create_module(self, spec):
-        return self._loader.create_module(spec)
-
-    def exec_module(self, module) -> None:
-        self._loader.exec_module(module)
-        module.__loader__ = self._loader  # leave no trace of the wrapper
-        if module.__spec__ is not None:
-            module.__spec__.loader = self._loader
-        self._callback(module)
-
-    def __getattr__(self, name: str):
-        return getattr(self._loader, name)
-
-
-class _PostImportHooks(importlib.abc.MetaPathFinder):
-    """A ``sys.meta_path`` entry that runs a callback after a named module is imported."""
-
-    def __init__(self) -> None:
-        self.callbacks: Dict[str, Callable] = {}
-
-    def find_spec(self, fullname, path=None, target=None):
-        callback = self.callbacks.pop(fullname, None)
-        if callback is None:
-            return None
-        for finder in list(sys.meta_path):
-            find = getattr(finder, 'find_spec', None)
-            if finder is self or find is None:
-                continue
-            spec = find(fullname, path, target)
-            if spec is not None:
-                break
-        else:
-            return None
-        if spec.loader is not None and hasattr(spec.loader, 'exec_module'):
-            spec.loader = _CallbackLoader(spec.loader, callback)
-        return spec
-
-
-_HOOKS = _PostImportHooks()
-
-
-def _when_imported(name: str, callback: Callable) -> None:
-    """Call ``callback(module)`` now if ``name`` is imported, else right after its import."""
-    module = sys.modules.get(name)
-    if module is not None:
-        callback(module)
-        return
-    _HOOKS.callbacks[name] = callback
-    if _HOOKS not in sys.meta_path:
-        sys.meta_path.insert(0, _HOOKS)
-
-
-def registration_pending() -> bool:
-    """Whether the plugin's modules still wait for the first use of a registry."""
-    return REGISTRATION_MODULE not in sys.modules
-
-
-def _set_up_registration() -> None:
-    if 'mmdet3d.registry' in sys.modules:
-        importlib.import_module(REGISTRATION_MODULE)
-        return
-    _when_imported('mmengine.registry', lambda m: _attach(_mmengine_registries(m)))
-    _when_imported('mmdet3d.registry', lambda m: _attach(_mmdet3d_registries(m)))
-
-
-_set_up_registration()
+set_up_registration()

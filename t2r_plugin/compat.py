@@ -23,6 +23,8 @@ import pickle
 import sys
 from typing import Callable, Dict, List, Tuple
 
+from t2r_plugin.errors import StackMismatchError
+
 SETUP_HINT = 'run `make setup` (README, first command) in the t2r-plugin checkout'
 
 #: package import name -> (distribution name, allowed version prefix or None)
@@ -35,15 +37,11 @@ REQUIRED_STACK: Dict[str, Tuple[str, str]] = {
 }
 
 
-class StackError(ImportError):
-    """The OpenMMLab stack t2r-plugin needs is missing or has the wrong version."""
-
-
 def _stack_excepthook(prev: Callable) -> Callable:
-    """An excepthook that prints a :class:`StackError` as one line instead of a traceback."""
+    """An excepthook that prints a :class:`StackMismatchError` as one line, not a traceback."""
 
     def hook(exc_type, exc, tb):
-        if isinstance(exc, StackError):
+        if isinstance(exc, StackMismatchError):
             print(f't2r-plugin: {exc}', file=sys.stderr)
         else:
             prev(exc_type, exc, tb)
@@ -56,7 +54,7 @@ def check_stack() -> None:
     """Verify that every package of the pinned stack imports with a supported version.
 
     Raises:
-        StackError: naming the first missing or mismatched package and how to fix it. The
+        StackMismatchError: naming the first missing or mismatched package and how to fix it. The
             process' excepthook is set so that, uncaught, it prints as a single line.
     """
     problem = _find_stack_problem()
@@ -64,7 +62,7 @@ def check_stack() -> None:
         return
     if not getattr(sys.excepthook, 't2r_stack_hook', False):
         sys.excepthook = _stack_excepthook(sys.excepthook)
-    raise StackError(f'{problem}; {SETUP_HINT}')
+    raise StackMismatchError(f'{problem}; {SETUP_HINT}')
 
 
 def _find_stack_problem() -> str | None:

@@ -18,43 +18,19 @@ import json
 import os
 import os.path as osp
 import time
-from pathlib import Path
 from typing import Dict, List, Optional
 
 import mmengine
 import numpy as np
 from mmengine.config import Config, ConfigDict
 
-#: The configs shipped inside the package, as mmdet3d ships its own (``mmdet3d/.mim/configs``):
-#: a copy of the repository's ``configs/`` in a wheel, a link to it in a source checkout.
-CONFIG_ROOT = Path(__file__).resolve().parent / '.mim' / 'configs'
-#: The demo config, relative to `CONFIG_ROOT` (the repository's ``configs/``).
-DEMO_CONFIG = (
-    'demo/t-radarnet_pillar032_second_dfpn_ggf_minilm_1xb4-cosine-400iter_talk2radar-radar5.py'
-)
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
+
 SENSOR = 'radar_5frames'
 #: (frames, iterations, validation samples) of the two sizes; the default fits 15 minutes on
 #: 2 CPU cores, ``--quick`` about one minute.
 SIZES = {'default': (600, 400, None), 'quick': (20, 6, 12)}
 KEY_FIGURES = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11', 'EAA/mAOS_R11', 'DCA/mAOS_R11')
-
-
-def config_file(rel: str) -> Path:
-    """A shipped config by its path inside ``configs/``, e.g. `DEMO_CONFIG`.
-
-    Found in the installed package (``t2r_plugin/.mim/configs``), so no source checkout is
-    needed; an editable install sees the checkout's ``configs/`` there.
-
-    Raises:
-        FileNotFoundError: No such config in the package.
-    """
-    path = CONFIG_ROOT / rel
-    if not path.is_file():
-        raise FileNotFoundError(
-            f'{path}: no such config in the installed t2r-plugin (its '
-            f'configs are in {CONFIG_ROOT}; reinstall with `pip install .`)'
-        )
-    return path
 
 
 def text_blind(model_cfg: ConfigDict) -> ConfigDict:
@@ -142,7 +118,7 @@ def render_validation_pictures(
     from mmdet3d.registry import DATASETS
 
     from t2r_plugin.apis import Talk2RadarInferencer
-    from t2r_plugin.datasets.talk2radar import Talk2RadarDataset  # noqa: F401
+    from t2r_plugin.datasets.talk2radar_dataset import Talk2RadarDataset  # noqa: F401
     from t2r_plugin.progress import track
     from t2r_plugin.visualization import render_scene
 
@@ -191,8 +167,8 @@ def run_demo(
     seed: int = 0,
 ) -> dict:
     """Run the whole demo; returns (and writes to ``out/summary.json``) the summary."""
-    from t2r_plugin.datasets.converter import create_info_files
     from t2r_plugin.datasets.synthetic import generate_dataset
+    from t2r_plugin.datasets.vod_converter import create_info_files
 
     start = time.time()
     default_frames, default_iters, val_samples = SIZES['quick' if quick else 'default']

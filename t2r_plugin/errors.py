@@ -1,8 +1,52 @@
-"""The error raised for bad Talk2Radar / VoD input (light: importable without torch)."""
+"""Every error and warning t2r-plugin raises on purpose, in one module (light: stdlib only).
+
+Catch :class:`T2RError` for all of them, or one kind::
+
+    T2RError
+    ├── InvalidInputError (ValueError)       bad or missing input: data, info, config, prompt
+    │   └── UnsafeFileError (UnpicklingError)  a file that would run code when loaded
+    ├── StackMismatchError (ImportError)     the OpenMMLab stack is missing or mismatched
+    └── FrozenWeightsMismatchError (RuntimeError)  a slim checkpoint's frozen weights differ
+
+    EvaluationWarning (UserWarning)          input evaluated with a documented fallback
+
+Each also derives from the built-in exception it refines, so code catching ``ValueError``,
+``ImportError`` or ``RuntimeError`` keeps working. Messages name the file (and line) and the
+problem.
+"""
+
+import pickle
 
 
-class Talk2RadarDataError(ValueError):
-    """Bad or missing input data; the message names the file (and line) and the problem."""
+class T2RError(Exception):
+    """Base of every error t2r-plugin raises on purpose."""
+
+
+class InvalidInputError(T2RError, ValueError):
+    """Bad or missing input; the message names the file (and line) and the problem.
+
+    Raised for data files (points, labels, calibration, prompts), info files, configs,
+    checkpoints and command-line arguments, whichever dataset they belong to.
+    """
+
+
+class UnsafeFileError(InvalidInputError, pickle.UnpicklingError):
+    """An info pickle names a global outside the allowlist (it would run code)."""
+
+
+class StackMismatchError(T2RError, ImportError):
+    """The OpenMMLab stack t2r-plugin needs is missing or has the wrong version."""
+
+
+class FrozenWeightsMismatchError(T2RError, RuntimeError):
+    """A slim checkpoint was saved with other frozen weights than the ones rebuilt here."""
+
+
+class EvaluationWarning(UserWarning):
+    """Input that is evaluated with a documented fallback.
+
+    Missing prediction files, unknown class names, degenerate predicted boxes.
+    """
 
 
 #: What to use instead of ``mmdet3d.apis.inference_detector``, which passes neither a prompt

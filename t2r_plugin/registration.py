@@ -11,24 +11,19 @@ from typing import Tuple
 
 #: The modules whose import registers plugin classes: the one place listing them.
 REGISTERING_MODULES: Tuple[str, ...] = (
-    # DATASETS: Talk2RadarDataset, VoDDataset
-    't2r_plugin.datasets.talk2radar',
-    't2r_plugin.datasets.vod',
-    # DATASETS: Talk2CarDataset
+    # DATASETS: Talk2RadarDataset, VoDDataset, Talk2CarDataset
+    't2r_plugin.datasets.talk2radar_dataset',
+    't2r_plugin.datasets.vod_dataset',
     't2r_plugin.datasets.talk2car_dataset',
-    # TRANSFORMS: LoadTalk2RadarPoints, PromptAwareRandomFlip3D, PromptAwareGlobalRotScaleTrans;
-    # CameraFOVFilter
+    # TRANSFORMS: LoadTalk2RadarPoints, PromptAwareRandomFlip3D, PromptAwareGlobalRotScaleTrans,
+    # CameraFOVFilter (the package imports each module)
     't2r_plugin.datasets.transforms',
-    't2r_plugin.datasets.camera_fov',
-    # METRICS: Talk2RadarMetric, VoDMetric
-    't2r_plugin.evaluation.metric',
-    't2r_plugin.evaluation.vod_metric',
-    # METRICS: Talk2CarMetric
-    't2r_plugin.evaluation.talk2car_eval',
-    # MODELS: text encoders, fusion modules, necks, heads, detectors (the package imports each
-    # of them); mmengine's root MODELS: DCNTorch, DCNv2Torch
+    # METRICS: Talk2RadarMetric, VoDMetric, Talk2CarMetric (the package imports each module)
+    't2r_plugin.evaluation.metrics',
+    # MODELS: text encoders, text and sensor fusion modules, necks, heads, detectors (the
+    # package imports each of them); mmengine's root MODELS: DCNTorch, DCNv2Torch
     't2r_plugin.models',
-    # VISUALIZERS: Talk2RadarVisualizer (and its former name Talk2RadarBEVVisualizer)
+    # VISUALIZERS: Talk2RadarVisualizer
     't2r_plugin.visualization.visualizer',
     # HOOKS: AdaptiveLoggerHook; LOG_PROCESSORS: Talk2RadarLogProcessor; mmengine's root
     # RUNNERS: Talk2RadarRunner
@@ -43,7 +38,7 @@ def register_all_modules() -> None:
     built or any checkpoint is loaded through the registries.
 
     Raises:
-        t2r_plugin.compat.StackError: The pinned OpenMMLab stack is missing or mismatched.
+        t2r_plugin.errors.StackMismatchError: The pinned OpenMMLab stack is missing or mismatched.
     """
     from t2r_plugin import compat
 

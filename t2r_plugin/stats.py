@@ -28,7 +28,7 @@ from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.outputs import atomic_write
 from t2r_plugin.progress import track
 
@@ -151,11 +151,11 @@ def _to_camera(xyz: np.ndarray, lidar2cam: np.ndarray) -> np.ndarray:
 
 def load_samples(path: str) -> Tuple[dict, List[dict]]:
     """``(metainfo, data_list)`` of an info file, read without executing anything in it."""
-    from t2r_plugin.datasets.safe_load import load_info_file
+    from t2r_plugin.io.safe_load import load_info_file
 
     raw = load_info_file(path)
     if not isinstance(raw, dict) or 'data_list' not in raw or 'metainfo' not in raw:
-        raise Talk2RadarDataError(f'{path}: not a Talk2Radar info file (no metainfo / data_list)')
+        raise InvalidInputError(f'{path}: not a Talk2Radar info file (no metainfo / data_list)')
     return raw['metainfo'], list(raw['data_list'])
 
 
@@ -167,7 +167,7 @@ def samples_from_root(
     Returns:
         ``({split: data_list}, data_root)``. The converter's messages go to stderr.
     """
-    from t2r_plugin.datasets.converter import create_info_files
+    from t2r_plugin.datasets.vod_converter import create_info_files
 
     with tempfile.TemporaryDirectory(prefix='t2r-stats-') as tmp:
         with contextlib.redirect_stdout(sys.stderr):
@@ -178,7 +178,7 @@ def samples_from_root(
             splits[split] = data_list
             data_root = meta.get('data_root', data_root)
     if not splits:
-        raise Talk2RadarDataError(f'{root}: no split was converted for sensor {sensor!r}')
+        raise InvalidInputError(f'{root}: no split was converted for sensor {sensor!r}')
     return splits, data_root
 
 
@@ -187,10 +187,10 @@ def samples_from_infos(paths: Sequence[str]) -> Tuple[Dict[str, List[dict]], str
     splits, data_root, sensor = {}, None, None
     for path in paths:
         if not osp.isfile(path):
-            raise Talk2RadarDataError(f'{path}: info file not found')
+            raise InvalidInputError(f'{path}: info file not found')
         meta, data_list = load_samples(path)
         if meta.get('dataset') != 'Talk2Radar':
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{path}: metainfo.dataset is {meta.get("dataset")!r}, expected "Talk2Radar"'
             )
         name = osp.splitext(osp.basename(path))[0].replace('talk2radar_infos_', '')
@@ -198,7 +198,7 @@ def samples_from_infos(paths: Sequence[str]) -> Tuple[Dict[str, List[dict]], str
         data_root = data_root or meta.get('data_root')
         sensor = sensor or meta.get('sensor')
     if not data_root:
-        raise Talk2RadarDataError(f'{paths[0]}: metainfo has no data_root')
+        raise InvalidInputError(f'{paths[0]}: metainfo has no data_root')
     return splits, data_root, sensor or 'radar_5frames'
 
 
@@ -223,9 +223,7 @@ def _point_file(data_root: str, lidar_path: str, sensor: str, main: str) -> Tupl
     """
     parts = lidar_path.replace('\\', '/').split('/')
     if len(parts) < 4 or parts[-2] != 'velodyne':
-        raise Talk2RadarDataError(
-            f'{lidar_path}: not a <sensor>/<part>/velodyne/<id>.bin point path'
-        )
+        raise InvalidInputError(f'{lidar_path}: not a <sensor>/<part>/velodyne/<id>.bin point path')
     folder = parts[:-3]
     if sensor != main:
         folder = folder[:-1] + [sensor]
@@ -249,8 +247,8 @@ def _frame_points(
     data_root: str, sample: dict, sensor: str, main: str, cache: dict
 ) -> Optional[Tuple[np.ndarray, np.ndarray]]:
     """(points in the camera frame, lidar2cam) of a sample's frame in ``sensor`` (None: absent)."""
-    from t2r_plugin.datasets.vod_io import read_points
     from t2r_plugin.io.kitti import calib_to_matrices, read_calib
+    from t2r_plugin.io.vod_release import read_points
 
     points_file, calib_file = _point_file(
         data_root, sample['lidar_points']['lidar_path'], sensor, main
@@ -326,7 +324,7 @@ def dataset_statistics(
     """
     samples = [s for data_list in splits.values() for s in data_list]
     if not samples:
-        raise Talk2RadarDataError(f'{data_root}: the infos hold no prompt')
+        raise InvalidInputError(f'{data_root}: the infos hold no prompt')
     sensors = list(sensors) if sensors is not None else point_sensors(data_root, sensor)
     labelled = [s for s in samples if is_labelled(s)]
     per_prompt = [len(_referents(s)) for s in labelled]

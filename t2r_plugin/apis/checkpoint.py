@@ -7,7 +7,7 @@ Here a checkpoint must fit the model:
 
 - the file is read with ``torch.load(weights_only=True)`` (plus the mmengine globals that
   :mod:`t2r_plugin.compat` allowlists); a file that cannot be read (random bytes, truncated,
-  a refused pickled global) is one :class:`~t2r_plugin.errors.Talk2RadarDataError` line, never
+  a refused pickled global) is one :class:`~t2r_plugin.errors.InvalidInputError` line, never
   torch's advice to set ``weights_only=False``;
 - missing keys, unexpected keys and shape mismatches are an error that counts them per
   module (``allow_partial=True``, ``t2r infer --allow-partial``, loads what fits and warns);
@@ -30,7 +30,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 import torch
 from torch import nn
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 
 #: Prefix that DDP wrappers add to parameter names.
 _WRAPPER_PREFIX = re.compile(r'^module\.')
@@ -96,30 +96,30 @@ def read_state_dict(path: str) -> Dict[str, torch.Tensor]:
         :mod:`t2r_plugin.models.frozen_weights` live there).
 
     Raises:
-        Talk2RadarDataError: A missing or unreadable file, a refused payload, no or an empty
+        InvalidInputError: A missing or unreadable file, a refused payload, no or an empty
             ``state_dict``, or a value that is not a tensor; always naming the file.
     """
     import t2r_plugin.registration  # noqa: F401  (the mmengine checkpoint allowlist)
 
     if not os.path.isfile(path):
-        raise Talk2RadarDataError(f'{path}: checkpoint not found')
+        raise InvalidInputError(f'{path}: checkpoint not found')
     try:
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')  # torch's pickle-protocol notes
             ckpt = torch.load(path, map_location='cpu', weights_only=True)
     except Exception as err:  # torch raises many types for foreign files
-        raise Talk2RadarDataError(f'{path}: {_checkpoint_problem(err)}') from None
+        raise InvalidInputError(f'{path}: {_checkpoint_problem(err)}') from None
     state = ckpt.get('state_dict', ckpt) if isinstance(ckpt, Mapping) else None
     if not isinstance(state, Mapping):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: holds a {type(ckpt).__name__}, not a checkpoint with a state_dict'
         )
     if not state:
-        raise Talk2RadarDataError(f'{path}: the checkpoint holds an empty state_dict (no weights)')
+        raise InvalidInputError(f'{path}: the checkpoint holds an empty state_dict (no weights)')
     out: Dict[str, torch.Tensor] = OrderedDict()
     for key, value in state.items():
         if not isinstance(value, torch.Tensor):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{path}: state_dict entry {key!r} is a {type(value).__name__}, not a tensor'
             )
         out[_WRAPPER_PREFIX.sub('', str(key))] = value
@@ -201,7 +201,7 @@ def load_weights(
         The :class:`LoadReport`.
 
     Raises:
-        Talk2RadarDataError: Any problem of :func:`read_state_dict`; without ``allow_partial``
+        InvalidInputError: Any problem of :func:`read_state_dict`; without ``allow_partial``
             missing, unexpected or mismatched keys (counted per module); with it, a
             checkpoint of which no tensor fits.
     """
@@ -227,17 +227,17 @@ def load_weights(
     if not report.fits:
         message = f'{path}: does not fit the model: {describe_mismatch(report, len(own))}'
         if not allow_partial:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{message}. Is it a checkpoint of this config? (--allow-partial / '
                 f'allow_partial=True loads only what fits)'
             )
         if not fitting:
-            raise Talk2RadarDataError(f'{message}; no tensor of it fits the model')
+            raise InvalidInputError(f'{message}; no tensor of it fits the model')
         warnings.warn(f'{message}; loading the {len(fitting)} tensors that fit', stacklevel=2)
     try:
         model.load_state_dict(fitting, strict=False)
     except RuntimeError as err:  # e.g. frozen weights rebuilt from another text model
         first = next((x.strip() for x in str(err).splitlines() if x.strip()), '')
-        raise Talk2RadarDataError(f'{path}: {first}') from None
+        raise InvalidInputError(f'{path}: {first}') from None
     report.loaded = len(fitting)
     return report

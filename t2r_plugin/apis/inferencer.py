@@ -25,14 +25,14 @@ from mmengine.registry import init_default_scope
 
 from t2r_plugin.apis.checkpoint import load_weights, read_state_dict
 from t2r_plugin.datasets.point_checks import check_point_layout
-from t2r_plugin.datasets.vod_io import VOD_IMAGE_SHAPE, points_from_bytes, sensor_num_features
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import (
     REQUIRED_CALIB_KEYS,
     SINGULAR_RATIO,
     calib_to_matrices,
     read_calib,
 )
+from t2r_plugin.io.vod_release import VOD_IMAGE_SHAPE, points_from_bytes, sensor_num_features
 
 #: Typographic characters mapped to their ASCII form before tokenizing.
 _ASCII_FORMS = {
@@ -147,27 +147,27 @@ def load_config(model: Union[str, os.PathLike, Config]) -> Config:
     """A model config, with one-line errors naming the file.
 
     Raises:
-        Talk2RadarDataError: Missing file, a file that is not a config (e.g. a ``.pth``), a
+        InvalidInputError: Missing file, a file that is not a config (e.g. a ``.pth``), a
             syntax or other error while executing it.
     """
     if isinstance(model, Config):
         return model
     path = str(model)
     if not os.path.isfile(path):
-        raise Talk2RadarDataError(f'{path}: config file not found')
+        raise InvalidInputError(f'{path}: config file not found')
     if os.path.splitext(path)[1].lower() not in ('.py', '.json', '.yaml', '.yml'):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: not a config file (a .py config; checkpoints go in the second argument)'
         )
     try:
         return Config.fromfile(path)
     except SyntaxError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: syntax error in the config ({err.msg}, line {err.lineno})'
         ) from None
     except Exception as err:  # the config's own code may raise anything
         first = next((x.strip() for x in str(err).splitlines() if x.strip()), '')
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: cannot load the config ({type(err).__name__}: {first})'
         ) from None
 
@@ -184,7 +184,7 @@ def read_points_for(cfg: Config, points: PointsInput) -> np.ndarray:
         (N, F) float32 points with all file columns.
 
     Raises:
-        Talk2RadarDataError: Naming the file (or ``<points array>``) and the problem.
+        InvalidInputError: Naming the file (or ``<points array>``) and the problem.
     """
     sensor = cfg.get('sensor', 'radar_5frames')
     width = sensor_num_features(sensor)
@@ -195,7 +195,7 @@ def read_points_for(cfg: Config, points: PointsInput) -> np.ndarray:
     if isinstance(points, (str, os.PathLike)):
         source = str(points)
         if not os.path.isfile(source):
-            raise Talk2RadarDataError(f'{source}: point file not found')
+            raise InvalidInputError(f'{source}: point file not found')
         with open(source, 'rb') as f:
             buf = f.read()
     else:
@@ -203,9 +203,9 @@ def read_points_for(cfg: Config, points: PointsInput) -> np.ndarray:
         try:
             arr = np.asarray(points, dtype=np.float32)
         except (TypeError, ValueError) as err:
-            raise Talk2RadarDataError(f'{source}: not a numeric array ({err})') from None
+            raise InvalidInputError(f'{source}: not a numeric array ({err})') from None
         if arr.ndim != 2 or arr.shape[1] != width:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: shape {arr.shape}, expected (N, {width}) for sensor {sensor!r}'
             )
         buf = np.ascontiguousarray(arr).tobytes()
@@ -252,12 +252,12 @@ class Talk2RadarInferencer:
         init_default_scope(cfg.get('default_scope', 'mmdet3d'))
         self.cfg = cfg
         if 'model' not in cfg:
-            raise Talk2RadarDataError(f'{source}: the config has no model')
+            raise InvalidInputError(f'{source}: the config has no model')
         try:
             self.model = MODELS.build(cfg.model)
         except Exception as err:  # unknown types, bad arguments: the registry says which
             first = next((x.strip() for x in str(err).splitlines() if x.strip()), '')
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: cannot build its model ({type(err).__name__}: {first.strip(chr(34))})'
             ) from None
         if weights is not None:
@@ -273,7 +273,7 @@ class Talk2RadarInferencer:
             dataset = cfg.test_dataloader.dataset
             pipeline = [dict(t) for t in dataset.pipeline]
         except (AttributeError, KeyError, TypeError):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: the config has no test_dataloader.dataset.pipeline'
             ) from None
         self.class_names = tuple(
@@ -413,7 +413,7 @@ class Talk2RadarInferencer:
             label_names=[self._name(i) for i in labels],
         )
         if matrices is not None:
-            from t2r_plugin.evaluation.annotations import (
+            from t2r_plugin.evaluation.functional.annotations import (
                 annotation_lines,
                 predictions_to_annotation,
             )
@@ -547,6 +547,6 @@ def _check_calib_dict(calib) -> dict:
 
 
 def _default_names(num_features: int) -> Sequence[str]:
-    from t2r_plugin.datasets.vod_io import default_feature_names
+    from t2r_plugin.io.vod_release import default_feature_names
 
     return default_feature_names(num_features)

@@ -49,17 +49,16 @@ def main(argv: Optional[List[str]] = None) -> int:
     if not getattr(args, 'func', None):
         parser.print_help()
         return 0
-    from t2r_plugin.compat import StackError
-    from t2r_plugin.errors import Talk2RadarDataError
+    from t2r_plugin.errors import InvalidInputError, StackMismatchError
     from t2r_plugin.io.outputs import describe_os_error
 
     try:
         return args.func(args)
-    except (StackError, Talk2RadarDataError, OSError, ValueError) as err:
+    except (StackMismatchError, InvalidInputError, OSError, ValueError) as err:
         if os.environ.get('T2R_DEBUG'):  # keep the traceback when debugging
             raise
-        # StackError is an ImportError, not an OSError; every OSError (a missing, read-only or
-        # misplaced file or folder) names its path.
+        # StackMismatchError is an ImportError, not an OSError; every OSError (a missing,
+        # read-only or misplaced file or folder) names its path.
         text = describe_os_error(err) if isinstance(err, OSError) else str(err)
         print(f't2r {args.command}: error: {_one_line(text)}', file=sys.stderr)
         return 2

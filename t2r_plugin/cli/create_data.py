@@ -82,14 +82,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Convert every split found and print the written info files (nothing written: exit 2)."""
     if args.dataset == 'talk2car':
-        from t2r_plugin.datasets.talk2car import run_create_data
-
-        return run_create_data(args)
-    from t2r_plugin.datasets.converter import create_info_files
-    from t2r_plugin.errors import Talk2RadarDataError
+        return run_talk2car(args)
+    from t2r_plugin.datasets.vod_converter import create_info_files
+    from t2r_plugin.errors import InvalidInputError
 
     if args.root is None:
-        raise Talk2RadarDataError('--root is required (the Talk2Radar / VoD release folder)')
+        raise InvalidInputError('--root is required (the Talk2Radar / VoD release folder)')
 
     written = create_info_files(
         args.root,
@@ -99,6 +97,38 @@ def run(args: argparse.Namespace) -> int:
         with_prompts=not args.no_prompts,
         info_format=args.format,
         log=print,  # the command's own report, also when a process has mmengine loggers
+    )
+    for split, path in written.items():
+        print(f'{split}: {path}')
+    return 0
+
+
+def run_talk2car(args: argparse.Namespace) -> int:
+    """``t2r create-data --dataset talk2car``: convert and print the written info files.
+
+    Args:
+        args: The parsed command line (``nuscenes_root``, ``commands``, ``out``,
+            ``nuscenes_version``, ``max_sweeps``, ``format``).
+
+    Returns:
+        0 (bad input raises :class:`InvalidInputError`, which the command line prints as
+        one line with exit status 2).
+    """
+    from t2r_plugin.datasets.talk2car_converter import create_talk2car_infos
+    from t2r_plugin.errors import InvalidInputError
+
+    missing = [
+        f'--{k.replace("_", "-")}' for k in ('nuscenes_root', 'commands') if not getattr(args, k)
+    ]
+    if missing:
+        raise InvalidInputError(f'--dataset talk2car needs {" and ".join(missing)}')
+    written = create_talk2car_infos(
+        args.nuscenes_root,
+        args.commands,
+        args.out,
+        version=args.nuscenes_version,
+        max_sweeps=args.max_sweeps,
+        info_format=getattr(args, 'format', 'pkl'),
     )
     for split, path in written.items():
         print(f'{split}: {path}')

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os.path as osp
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -21,10 +21,10 @@ def check_label_folders(gt_dir: str, pred_dir: str) -> None:
     """Refuse one folder given as both ground truth and predictions (a mix-up, never useful).
 
     Raises:
-        Talk2RadarDataError: The two paths are the same folder (also through links).
+        InvalidInputError: The two paths are the same folder (also through links).
     """
     if osp.isdir(gt_dir) and osp.isdir(pred_dir) and osp.samefile(gt_dir, pred_dir):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{pred_dir}: --pred-labels is the ground-truth folder {gt_dir}; give the folder of '
             f'predicted label files'
         )
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
 
     The ``--json`` path is checked before the evaluation and written atomically.
     """
-    from t2r_plugin.evaluation.vod_eval import evaluate_label_folders, format_table
+    from t2r_plugin.evaluation.functional.vod_eval import evaluate_label_folders, format_table
     from t2r_plugin.io.outputs import atomic_write_json, check_output_file
 
     check_label_folders(args.gt_labels, args.pred_labels)

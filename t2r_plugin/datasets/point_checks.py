@@ -25,7 +25,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 
 #: Horizontal reach (|x|, |y|) beyond any VoD sensor, in metres.
 MAX_RANGE_M = 300.0
@@ -60,7 +60,7 @@ def check_point_layout(
         tolerance: Share of points allowed to fail a test.
 
     Raises:
-        Talk2RadarDataError: Naming the file, the share of implausible points and the likely
+        InvalidInputError: Naming the file, the share of implausible points and the likely
             cause (a file of another sensor, or the wrong ``num_pts_feats``).
     """
     n = len(points)
@@ -88,7 +88,7 @@ def check_point_layout(
                 f'-{MAX_SCANS - 1}'
             )
     if problems:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: does not read as {width}-feature points ({", ".join(feature_names)}): '
             f'{"; ".join(problems)}. A file of another sensor (e.g. 4-feature LiDAR read as '
             f'7-feature radar) or a wrong num_pts_feats / sensor setting?'

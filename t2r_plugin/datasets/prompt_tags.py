@@ -35,7 +35,7 @@ import re
 from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 
 TAGS: Tuple[str, ...] = ('motion', 'depth', 'velocity')
 
@@ -97,10 +97,10 @@ def infer_prompt_tags(prompt: str) -> List[str]:
 def validate_tags(tags: Sequence[str], source: str) -> List[str]:
     """Check that ``tags`` is a list of known tags; returns them in canonical order."""
     if isinstance(tags, str) or not all(isinstance(t, str) for t in tags):
-        raise Talk2RadarDataError(f'{source}: tags must be a list of strings, got {tags!r}')
+        raise InvalidInputError(f'{source}: tags must be a list of strings, got {tags!r}')
     bad = [t for t in tags if t not in TAGS]
     if bad:
-        raise Talk2RadarDataError(f'{source}: unknown prompt tags {bad}; allowed: {list(TAGS)}')
+        raise InvalidInputError(f'{source}: unknown prompt tags {bad}; allowed: {list(TAGS)}')
     return [t for t in TAGS if t in tags]
 
 

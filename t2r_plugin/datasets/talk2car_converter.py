@@ -40,10 +40,9 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from t2r_plugin.errors import Talk2RadarDataError
-
-from .converter import _log, write_pickles_atomically
-from .vod_io import check_points_file, clean_prompt
+from t2r_plugin.datasets.vod_converter import _log, write_pickles_atomically
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.vod_release import check_points_file, clean_prompt
 
 TALK2CAR_SPLITS: Tuple[str, ...] = ('train', 'val', 'test')
 INFO_VERSION = '1.0'
@@ -152,9 +151,7 @@ def _numbers(
 ) -> Tuple[float, ...]:
     """``n`` finite numbers (numeric strings too when ``strings``), else an error."""
     if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise Talk2RadarDataError(
-            f'{source}: "{what}" must be a list of {n} numbers, got {value!r}'
-        )
+        raise InvalidInputError(f'{source}: "{what}" must be a list of {n} numbers, got {value!r}')
     out = []
     for v in value:
         if isinstance(v, bool):
@@ -165,7 +162,7 @@ def _numbers(
             except ValueError:
                 v = None
         if not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: "{what}" must hold {n} finite numbers, got {value!r}'
             )
         out.append(float(v))
@@ -175,19 +172,19 @@ def _numbers(
 def _token(item: dict, key: str, source: str) -> str:
     value = item[key]
     if not isinstance(value, str) or not value.strip():
-        raise Talk2RadarDataError(f'{source}: "{key}" must be a non-empty string, got {value!r}')
+        raise InvalidInputError(f'{source}: "{key}" must be a non-empty string, got {value!r}')
     return value.strip()
 
 
 def _parse_command(item: Any, index: int, source: str) -> Talk2CarCommand:
     if not isinstance(item, dict):
-        raise Talk2RadarDataError(f'{source}: a command must be a JSON object')
+        raise InvalidInputError(f'{source}: a command must be a JSON object')
     missing = [k for k in COMMAND_KEYS if k not in item]
     if missing:
-        raise Talk2RadarDataError(f'{source}: missing key(s) {", ".join(missing)}')
+        raise InvalidInputError(f'{source}: missing key(s) {", ".join(missing)}')
     text = item['command']
     if not isinstance(text, str):
-        raise Talk2RadarDataError(f'{source}: "command" must be a string, got {text!r}')
+        raise InvalidInputError(f'{source}: "command" must be a string, got {text!r}')
     fields: Dict[str, Any] = dict(
         index=index,
         command=clean_prompt(text, source),
@@ -198,18 +195,18 @@ def _parse_command(item: Any, index: int, source: str) -> Talk2CarCommand:
     present = [k for k in REFERENT_KEYS if k in item]
     if present and len(present) < len(REFERENT_KEYS):
         lacking = [k for k in REFERENT_KEYS if k not in item]
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: the referred object is incomplete: has {", ".join(present)} but lacks '
             f'{", ".join(lacking)}'
         )
     if present:
         size = _numbers(item['size'], 3, 'size', source)
         if min(size) <= 0:
-            raise Talk2RadarDataError(f'{source}: "size" must be positive (w, l, h), got {size}')
+            raise InvalidInputError(f'{source}: "size" must be positive (w, l, h), got {size}')
         rotation = _numbers(item['rotation'], 4, 'rotation', source, strings=True)
         norm = math.sqrt(sum(v * v for v in rotation))
         if abs(norm - 1.0) > 1e-3:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: "rotation" is not a unit quaternion (norm {norm:.6f})'
             )
         fields.update(
@@ -222,7 +219,7 @@ def _parse_command(item: Any, index: int, source: str) -> Talk2CarCommand:
     if item.get('2d_box') is not None:
         box = _numbers(item['2d_box'], 4, '2d_box', source)
         if box[2] < 0 or box[3] < 0:
-            raise Talk2RadarDataError(f'{source}: "2d_box" has a negative width or height')
+            raise InvalidInputError(f'{source}: "2d_box" has a negative width or height')
         fields['box_2d'] = box
     if item.get('t2c_img') is not None:
         fields['image_name'] = _token(item, 't2c_img', source)
@@ -239,31 +236,31 @@ def load_talk2car_commands(path: str) -> List[Talk2CarCommand]:
         One :class:`Talk2CarCommand` per entry of ``commands``, in file order.
 
     Raises:
-        Talk2RadarDataError: (a ``ValueError``) a missing or unreadable file, invalid JSON, or
+        InvalidInputError: (a ``ValueError``) a missing or unreadable file, invalid JSON, or
             a command with a missing or malformed field, naming the file and
             ``commands[<index>]``; also a command token used twice, or a file whose commands
             mix entries with and without a referred object.
     """
     if not osp.isfile(path):
-        raise Talk2RadarDataError(f'{path}: Talk2Car command file not found')
+        raise InvalidInputError(f'{path}: Talk2Car command file not found')
     try:
         with open(path, encoding='utf-8') as f:
             data = json.load(f)
     except UnicodeDecodeError as err:
-        raise Talk2RadarDataError(f'{path}: not UTF-8 text (byte {err.start})') from None
+        raise InvalidInputError(f'{path}: not UTF-8 text (byte {err.start})') from None
     except json.JSONDecodeError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: not valid JSON ({err.msg} at line {err.lineno}, column {err.colno})'
         ) from None
     if not isinstance(data, dict) or not isinstance(data.get('commands'), list):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: expected a JSON object with a "commands" list (Talk2Car command file)'
         )
     scenes = data.get('scene_tokens')
     if scenes is not None and not (
         isinstance(scenes, list) and all(isinstance(s, str) for s in scenes)
     ):
-        raise Talk2RadarDataError(f'{path}: "scene_tokens" must be a list of strings')
+        raise InvalidInputError(f'{path}: "scene_tokens" must be a list of strings')
     commands = [
         _parse_command(item, i, f'{path}: commands[{i}]') for i, item in enumerate(data['commands'])
     ]
@@ -271,14 +268,14 @@ def load_talk2car_commands(path: str) -> List[Talk2CarCommand]:
     for cmd in commands:
         first = seen.setdefault(cmd.command_token, cmd.index)
         if first != cmd.index:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{path}: commands[{cmd.index}]: command_token {cmd.command_token} is also the '
                 f'token of commands[{first}]'
             )
     with_ref = {c.has_referent for c in commands}
     if len(with_ref) == 2:
         odd = next(c for c in commands if c.has_referent != commands[0].has_referent)
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: commands[{odd.index}] {"has" if odd.has_referent else "lacks"} a referred '
             f'object, unlike commands[0]; a file is either train/val (all) or test (none)'
         )
@@ -353,10 +350,10 @@ class _Frame:
 def _load_nuscenes(root: str, version: str):
     table_root = osp.join(root, version)
     if not osp.isdir(root):
-        raise Talk2RadarDataError(f'{root}: nuScenes root not found')
+        raise InvalidInputError(f'{root}: nuScenes root not found')
     if not osp.isfile(osp.join(table_root, 'sample.json')):
         found = sorted(d for d in os.listdir(root) if osp.isfile(osp.join(root, d, 'sample.json')))
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{table_root}: no nuScenes tables of version {version!r}'
             + (f' (found: {", ".join(found)}; choose one with --nuscenes-version)' if found else '')
         )
@@ -366,7 +363,7 @@ def _load_nuscenes(root: str, version: str):
         try:
             return NuScenes(version=version, dataroot=root, verbose=False)
         except (AssertionError, KeyError, IndexError, json.JSONDecodeError) as err:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{table_root}: cannot load the nuScenes tables ({type(err).__name__}: {err})'
             ) from None
 
@@ -377,28 +374,28 @@ def _resolve(nusc, cmd: Talk2CarCommand, source: str) -> Tuple[dict, dict]:
     if token in nusc._token2ind['sample']:
         sample = nusc.get('sample', token)
         if CAMERA_CHANNEL not in sample['data']:
-            raise Talk2RadarDataError(f'{source}: sample {token} has no {CAMERA_CHANNEL} image')
+            raise InvalidInputError(f'{source}: sample {token} has no {CAMERA_CHANNEL} image')
         cam = nusc.get('sample_data', sample['data'][CAMERA_CHANNEL])
     elif token in nusc._token2ind['sample_data']:
         cam = nusc.get('sample_data', token)
         if cam['sensor_modality'] != 'camera':
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: sample_token {token} is a {cam["channel"]} sample_data record, not a '
                 f'sample or a camera image'
             )
         sample = nusc.get('sample', cam['sample_token'])
     else:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: sample_token {token} is neither a nuScenes sample nor a sample_data '
             f'record of these tables (another nuScenes version?)'
         )
     if sample['scene_token'] != cmd.scene_token:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: scene_token {cmd.scene_token} disagrees with the scene '
             f'{sample["scene_token"]} of sample {sample["token"]}'
         )
     if LIDAR_CHANNEL not in sample['data']:
-        raise Talk2RadarDataError(f'{source}: sample {sample["token"]} has no {LIDAR_CHANNEL}')
+        raise InvalidInputError(f'{source}: sample {sample["token"]} has no {LIDAR_CHANNEL}')
     return sample, cam
 
 
@@ -493,7 +490,7 @@ def _check_command_box(
     if angle > tolerance['angle']:
         problems.append(f'its rotation differs by {math.degrees(angle):.2f} deg')
     if problems:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f"{source}: the command's box, read in the {cam['channel']} frame of sample_data "
             f'{cam["token"]}, is not annotation {cmd.box_token}: {"; ".join(problems)}'
         )
@@ -503,17 +500,17 @@ def _referent(
     nusc, cmd: Talk2CarCommand, sample: dict, cam: dict, frame: _Frame, tolerance, source: str
 ) -> dict:
     if cmd.box_token not in nusc._token2ind['sample_annotation']:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: box_token {cmd.box_token} is not a nuScenes annotation of these tables'
         )
     ann = nusc.get('sample_annotation', cmd.box_token)
     if ann['sample_token'] != sample['token']:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: annotation {cmd.box_token} belongs to sample {ann["sample_token"]}, not '
             f"to the command's sample {sample['token']}"
         )
     if ann['category_name'] != cmd.obj_name:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f"{source}: obj_name {cmd.obj_name!r} disagrees with the annotation's category "
             f'{ann["category_name"]!r}'
         )
@@ -622,14 +619,14 @@ def create_talk2car_infos(
         ``{split: written info file}``.
 
     Raises:
-        Talk2RadarDataError: No command file at all, or bad input (named).
+        InvalidInputError: No command file at all, or bad input (named).
     """
     if info_format not in INFO_FORMATS:
-        raise Talk2RadarDataError(f'info_format must be one of {INFO_FORMATS}, got {info_format!r}')
+        raise InvalidInputError(f'info_format must be one of {INFO_FORMATS}, got {info_format!r}')
     if max_sweeps < 0:
-        raise Talk2RadarDataError(f'max_sweeps must be >= 0, got {max_sweeps}')
+        raise InvalidInputError(f'max_sweeps must be >= 0, got {max_sweeps}')
     if not osp.isdir(commands_dir):
-        raise Talk2RadarDataError(f'{commands_dir}: Talk2Car commands folder not found')
+        raise InvalidInputError(f'{commands_dir}: Talk2Car commands folder not found')
     folder = commands_dir
     names = [f'{split}_commands.json' for split in splits]
     if not any(osp.isfile(osp.join(folder, n)) for n in names) and osp.isdir(
@@ -640,7 +637,7 @@ def create_talk2car_infos(
         s: osp.join(folder, n) for s, n in zip(splits, names) if osp.isfile(osp.join(folder, n))
     }
     if not files:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{commands_dir}: no Talk2Car command file ({", ".join(names)}) found'
         )
     for split in splits:
@@ -672,36 +669,7 @@ def create_talk2car_infos(
             f'({sum(bool(d["instances"]) for d in data_list)} with a referred object) -> {out}'
         )
     if osp.exists(out_dir) and not osp.isdir(out_dir):
-        raise Talk2RadarDataError(f'{out_dir}: output folder is an existing file')
+        raise InvalidInputError(f'{out_dir}: output folder is an existing file')
     os.makedirs(out_dir, exist_ok=True)
     write_pickles_atomically(outputs)
     return written
-
-
-def run_create_data(args) -> int:
-    """``t2r create-data --dataset talk2car``: convert and print the written info files.
-
-    Args:
-        args: The parsed command line (``nuscenes_root``, ``commands``, ``out``,
-            ``nuscenes_version``, ``max_sweeps``, ``format``).
-
-    Returns:
-        0 (bad input raises :class:`Talk2RadarDataError`, which the command line prints as
-        one line with exit status 2).
-    """
-    missing = [
-        f'--{k.replace("_", "-")}' for k in ('nuscenes_root', 'commands') if not getattr(args, k)
-    ]
-    if missing:
-        raise Talk2RadarDataError(f'--dataset talk2car needs {" and ".join(missing)}')
-    written = create_talk2car_infos(
-        args.nuscenes_root,
-        args.commands,
-        args.out,
-        version=args.nuscenes_version,
-        max_sweeps=args.max_sweeps,
-        info_format=getattr(args, 'format', 'pkl'),
-    )
-    for split, path in written.items():
-        print(f'{split}: {path}')
-    return 0

@@ -16,10 +16,9 @@ from mmdet3d.datasets import NuScenesDataset
 from mmdet3d.registry import DATASETS
 from mmengine.logging import print_log
 
-from t2r_plugin.errors import Talk2RadarDataError
-
-from .safe_load import check_sample_idx, info_data_root, load_info_file
-from .talk2car import DETECTION_CLASSES
+from t2r_plugin.datasets.talk2car_converter import DETECTION_CLASSES
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.safe_load import check_sample_idx, info_data_root, load_info_file
 
 _REQUIRED_KEYS = ('sample_idx', 'token', 'prompt', 'prompt_id', 'lidar_points', 'instances')
 
@@ -107,7 +106,7 @@ class Talk2CarDataset(NuScenesDataset):
     @staticmethod
     def _data_root_from_file(ann_file: str) -> str:
         if not osp.isfile(ann_file):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{ann_file}: info file not found (run `t2r create-data --dataset talk2car`), '
                 f'and no data_root was given'
             )
@@ -116,18 +115,18 @@ class Talk2CarDataset(NuScenesDataset):
     def load_data_list(self) -> List[dict]:
         """Load and check the info file (a clear error for a missing or foreign file)."""
         if not osp.isfile(self.ann_file):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: info file not found (write it with '
                 f'`t2r create-data --dataset talk2car`)'
             )
         raw = load_info_file(self.ann_file)  # an allowlist unpickler: runs no code
         if not isinstance(raw, dict) or 'data_list' not in raw or 'metainfo' not in raw:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: not a Talk2Car info file (expected a dict with metainfo and '
                 f'data_list)'
             )
         if raw['metainfo'].get('dataset') != 'Talk2Car':
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: metainfo.dataset is {raw["metainfo"].get("dataset")!r}, '
                 f'expected "Talk2Car"'
             )
@@ -138,7 +137,7 @@ class Talk2CarDataset(NuScenesDataset):
         for i, info in enumerate(raw['data_list']):
             missing = [k for k in _REQUIRED_KEYS if k not in info]
             if missing:
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{self.ann_file}: data_list[{i}] lacks {", ".join(missing)}'
                 )
             check_sample_idx(info['sample_idx'], f'{self.ann_file}: data_list[{i}]')
@@ -180,7 +179,7 @@ class Talk2CarDataset(NuScenesDataset):
         kept = [d for d in self.data_list if len(d['ann_info']['gt_labels_3d']) > 0]
         dropped = len(self.data_list) - len(kept)
         if not kept:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: none of its {len(self.data_list)} commands refers to an object '
                 f'of the configured classes {list(self.metainfo["classes"])} with LiDAR points; '
                 f'nothing to train on'

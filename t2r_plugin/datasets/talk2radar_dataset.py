@@ -1,17 +1,17 @@
 """``Talk2RadarDataset``: one sample per (frame, prompt, referred objects).
 
 Boxes are in the point-sensor frame; prompt text / id / tags go to the sample's metainfo. The
-info file is read by :class:`~t2r_plugin.datasets.vod.VoDDataset`, the shared reader (checks,
-calibration, camera -> point-sensor boxes, class mapping, empty-sample filter); this class adds
-the prompt fields.
+info file is read by :class:`~t2r_plugin.datasets.vod_dataset.VoDDataset`, the shared reader
+(checks, calibration, camera -> point-sensor boxes, class mapping, empty-sample filter); this
+class adds the prompt fields.
 """
 
 from __future__ import annotations
 
 from mmdet3d.registry import DATASETS
 
-from .prompt_tags import infer_prompt_tags
-from .vod import VoDDataset
+from t2r_plugin.datasets.prompt_tags import infer_prompt_tags
+from t2r_plugin.datasets.vod_dataset import VoDDataset
 
 
 @DATASETS.register_module()

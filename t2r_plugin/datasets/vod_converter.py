@@ -4,7 +4,7 @@ The output follows ``docs/info_format.md``: ``<out>/talk2radar_infos_<split>.pkl
 ``dict(metainfo=..., data_list=[...])``, one entry per (frame, prompt, referred objects)
 sample, with paths relative to the dataset root.
 
-The input is one sensor folder of the release (:mod:`t2r_plugin.datasets.vod_io`): split files
+The input is one sensor folder of the release (:mod:`t2r_plugin.io.vod_release`): split files
 in ``<sensor>/ImageSets/`` (or the root's ``ImageSets/``), train and val frames under
 ``<sensor>/training/``, test frames under ``<sensor>/testing/`` (no labels: their infos carry
 the prompts and no instances). Two sources of prompts:
@@ -17,7 +17,7 @@ the prompts and no instances). Two sources of prompts:
   absent). A frame's prompts get ``prompt_id`` ``<frame>_0``, ``<frame>_1``, ... in manifest
   order.
 
-Bad input raises :class:`Talk2RadarDataError` naming the file and the problem (operating-system
+Bad input raises :class:`InvalidInputError` naming the file and the problem (operating-system
 errors too, as one line naming the path). Documented, counted fallbacks instead (logged, and
 listed by :func:`convert_split`):
 
@@ -52,7 +52,8 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.prompt_tags import infer_prompt_tags, validate_tags
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import (
     KittiObject,
     calib_to_matrices,
@@ -63,11 +64,8 @@ from t2r_plugin.io.kitti import (
     read_text_lines,
 )
 from t2r_plugin.io.outputs import describe_os_error, replacement_mode
-from t2r_plugin.progress import track
-
-from .prompt_tags import infer_prompt_tags, validate_tags
-from .safe_load import info_file_bytes
-from .vod_io import (
+from t2r_plugin.io.safe_load import info_file_bytes
+from t2r_plugin.io.vod_release import (
     SPLIT_PARTS,
     VOD_IMAGE_SHAPE,
     SensorFolder,
@@ -83,6 +81,7 @@ from .vod_io import (
     sensor_dirs,
     sensor_num_features,
 )
+from t2r_plugin.progress import track
 
 DEFAULT_CLASSES: Tuple[str, ...] = ('Pedestrian', 'Cyclist', 'Car')
 SPLITS: Tuple[str, ...] = ('train', 'val', 'test')
@@ -130,7 +129,7 @@ def read_manifest(path: str) -> Manifest:
 
     A line repeating an earlier one exactly (same frame, prompt, objects and tags) is dropped
     and listed in ``repeated_lines``; the same frame and prompt with other objects or tags is an
-    error naming both lines. Prompts go through :func:`~t2r_plugin.datasets.vod_io.clean_prompt`
+    error naming both lines. Prompts go through :func:`~t2r_plugin.io.vod_release.clean_prompt`
     (byte-order marks dropped, NUL characters refused).
     """
     frames = Manifest(path)
@@ -142,39 +141,39 @@ def read_manifest(path: str) -> Manifest:
         try:
             item = json.loads(line)
         except json.JSONDecodeError as err:
-            raise Talk2RadarDataError(f'{source}: not valid JSON ({err.msg})') from None
+            raise InvalidInputError(f'{source}: not valid JSON ({err.msg})') from None
         if not isinstance(item, dict):
-            raise Talk2RadarDataError(f'{source}: expected a JSON object')
+            raise InvalidInputError(f'{source}: expected a JSON object')
         missing = [k for k in ('frame', 'prompt', 'objects') if k not in item]
         if missing:
-            raise Talk2RadarDataError(f'{source}: missing key(s) {", ".join(missing)}')
+            raise InvalidInputError(f'{source}: missing key(s) {", ".join(missing)}')
         frame = item['frame']
         if isinstance(frame, int) and not isinstance(frame, bool):
             frame = f'{frame:05d}'
         if not isinstance(frame, str) or not frame.strip():
-            raise Talk2RadarDataError(f'{source}: "frame" must be a frame id string')
+            raise InvalidInputError(f'{source}: "frame" must be a frame id string')
         frame = frame.strip()
         prompt = item['prompt']
         if not isinstance(prompt, str):
-            raise Talk2RadarDataError(f'{source}: "prompt" must be a string')
+            raise InvalidInputError(f'{source}: "prompt" must be a string')
         prompt = clean_prompt(prompt, source)
         objects = item['objects']
         if not isinstance(objects, list) or not all(
             isinstance(o, str) or (isinstance(o, int) and not isinstance(o, bool)) for o in objects
         ):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: "objects" must be a list of label lines or line indices'
             )
         tags = item.get('tags')
         if tags is not None:
             if not isinstance(tags, list):
-                raise Talk2RadarDataError(f'{source}: "tags" must be a list')
+                raise InvalidInputError(f'{source}: "tags" must be a list')
             tags = validate_tags(tags, source)
         entry = ManifestEntry(frame, prompt, objects, tags, source)
         first = seen.get((frame, prompt))
         if first is not None:
             if (first.objects, first.tags) != (objects, tags):
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{source}: frame {frame} has this prompt already on {first.source} with '
                     f'other objects or tags (conflicting repeat)'
                 )
@@ -303,7 +302,7 @@ def convert_split(
         present = {k: osp.isfile(p) for k, p in files.items()}
         if not any(present.values()):
             if missing_frames == 'error':
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'frame {frame_id} is listed in the split but has no files under '
                     f'{osp.join(root, folder or sensor, part)}'
                 )
@@ -320,7 +319,7 @@ def convert_split(
         )
         for key in needed:
             if key in present and not present[key]:
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{files[key]}: {_WHAT[key]} file not found (frame {frame_id})'
                 )
         check_points_file(files['velodyne'], num_feats, full=validate_points)
@@ -349,7 +348,7 @@ def convert_split(
                     if label_lines is None:
                         label_lines = read_label_lines(files['label'])
                     if not 0 <= o < len(label_lines):
-                        raise Talk2RadarDataError(
+                        raise InvalidInputError(
                             f'{entry.source}: object index {o} out of range; '
                             f'{files["label"]} has {len(label_lines)} lines'
                         )
@@ -474,7 +473,7 @@ def find_split_files(
         ``({split: split file}`` for the splits that have one, every place looked at``)``.
 
     Raises:
-        Talk2RadarDataError: A split path that exists but is not a file.
+        InvalidInputError: A split path that exists but is not a file.
     """
     found: Dict[str, str] = {}
     looked: List[str] = []
@@ -484,7 +483,7 @@ def find_split_files(
         present = []
         for path in candidates:
             if osp.exists(path) and not osp.isfile(path):
-                raise Talk2RadarDataError(f'{path}: split file is not a file')
+                raise InvalidInputError(f'{path}: split file is not a file')
             if osp.isfile(path):
                 present.append(path)
         if not present:
@@ -509,7 +508,7 @@ def check_split_leakage(split_ids: Dict[str, List[str]], split_files: Dict[str, 
                 leaked.setdefault(other, []).append(frame_id)
         for other, frames in leaked.items():
             frames = sorted(set(frames))
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'split leakage: {len(frames)} frame(s) are listed in both '
                 f'{split_files[other]} and {split_files[split]}: {_some(frames)}'
             )
@@ -522,7 +521,7 @@ def _prepare_out_dir(out_dir: str) -> bool:
         Whether the folder was created (removed again when the run fails).
     """
     if osp.exists(out_dir) and not osp.isdir(out_dir):
-        raise Talk2RadarDataError(f'{out_dir}: output folder is an existing file')
+        raise InvalidInputError(f'{out_dir}: output folder is an existing file')
     created = not osp.exists(out_dir)
     try:
         os.makedirs(out_dir, exist_ok=True)
@@ -530,7 +529,7 @@ def _prepare_out_dir(out_dir: str) -> bool:
         os.close(fd)
         os.remove(probe)
     except OSError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{out_dir}: cannot write the output folder ({describe_os_error(err)})'
         ) from None
     return created
@@ -554,7 +553,7 @@ def create_info_files(
 
     Args:
         root: The dataset root (holding ``<sensor>/``) or the sensor folder itself; see
-            :func:`~t2r_plugin.datasets.vod_io.find_sensor_folder`.
+            :func:`~t2r_plugin.io.vod_release.find_sensor_folder`.
         sensor: Point sensor; None takes it from a sensor folder's name, else
             ``radar_5frames``.
         out_dir: Output folder (created).
@@ -577,16 +576,16 @@ def create_info_files(
         ``{split: written info file}``.
 
     Raises:
-        Talk2RadarDataError: Bad input naming the file (and line); no split file anywhere or no
+        InvalidInputError: Bad input naming the file (and line); no split file anywhere or no
             sample converted (naming the places looked at); an operating-system error (naming
             the path). Nothing is written then.
     """
     if not out_dir:
-        raise Talk2RadarDataError('no output folder given')
+        raise InvalidInputError('no output folder given')
     if info_format not in INFO_FORMATS:
-        raise Talk2RadarDataError(f'info_format must be one of {INFO_FORMATS}, got {info_format!r}')
+        raise InvalidInputError(f'info_format must be one of {INFO_FORMATS}, got {info_format!r}')
     if not with_prompts and manifest is not None:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{manifest}: a prompt manifest was given, but the conversion is without prompts '
             f'(--no-prompts); give one or the other'
         )
@@ -608,7 +607,7 @@ def create_info_files(
             log or _log,
         )
     except OSError as err:
-        raise Talk2RadarDataError(describe_os_error(err)) from None
+        raise InvalidInputError(describe_os_error(err)) from None
 
 
 def _create_info_files(
@@ -652,7 +651,7 @@ def _create_info_files(
             )
     split_files, looked = find_split_files(folder, splits, log)
     if not split_files:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'no split file found for {folder.path} (looked for {", ".join(looked)})'
         )
     split_ids = {split: read_split(path) for split, path in split_files.items()}
@@ -668,7 +667,7 @@ def _create_info_files(
                 name = info_file_name(split, options['with_prompts'], info_format)
                 outputs[osp.join(out_dir, name)] = info
         if not outputs:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'nothing converted from {folder.path}: no split gave a sample (split files '
                 f'{", ".join(split_files.values())}; see the lines above)'
             )

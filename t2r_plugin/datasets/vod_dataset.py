@@ -2,8 +2,8 @@
 
 :class:`VoDDataset` reads the info files of ``t2r create-data --no-prompts`` (one sample per
 frame, every ``label_2`` object; docs/info_format.md). It is also the reader that
-:class:`~t2r_plugin.datasets.talk2radar.Talk2RadarDataset` builds on: the info-file checks, the
-calibration arrays, the camera -> point-sensor box conversion with each frame's own
+:class:`~t2r_plugin.datasets.talk2radar_dataset.Talk2RadarDataset` builds on: the info-file
+checks, the calibration arrays, the camera -> point-sensor box conversion with each frame's own
 calibration, the class mapping and the empty-sample filter are written once, here; a subclass
 names its ``metainfo.dataset`` (:attr:`VoDDataset.DATASET`), the keys every sample must hold
 and the ids that name files.
@@ -20,8 +20,8 @@ from mmdet3d.registry import DATASETS
 from mmdet3d.structures import Box3DMode, CameraInstance3DBoxes
 from mmengine.logging import print_log
 
-from .errors import Talk2RadarDataError
-from .safe_load import check_file_id, check_sample_idx, info_data_root, load_info_file
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.safe_load import check_file_id, check_sample_idx, info_data_root, load_info_file
 
 
 @DATASETS.register_module()
@@ -135,7 +135,7 @@ class VoDDataset(Det3DDataset):
                 "data_root=DIR`, which `runner_type='Talk2RadarRunner'` passes on; plain "
                 '`Runner.from_cfg` does not: use `RUNNERS.build(cfg)`)'
             )
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: info file not found ({hint}); write it with `t2r create-data`'
             )
         raw = load_info_file(self.ann_file)  # an allowlist unpickler: runs no code
@@ -144,14 +144,14 @@ class VoDDataset(Det3DDataset):
             or not isinstance(raw.get('data_list'), list)
             or not isinstance(raw.get('metainfo'), dict)
         ):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: not a {self.DATASET} info file (expected a dict with '
                 f'metainfo and data_list)'
             )
         self._check_dataset(raw['metainfo'].get('dataset'))
         if not self.test_mode and raw['metainfo'].get('has_labels') is False:
             # The release's test frames (testing/) have no label_2: nothing to learn from.
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: the {raw["metainfo"].get("split", "test")!r} split has no '
                 f'labels (VoD keeps its test labels private); train on the train split, '
                 f'evaluate on val, and use this file with test_mode=True for predictions only'
@@ -161,12 +161,12 @@ class VoDDataset(Det3DDataset):
         data_list = []
         for i, info in enumerate(raw['data_list']):
             if not isinstance(info, dict):
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{self.ann_file}: data_list[{i}] is a {type(info).__name__}, not a dict'
                 )
             missing = [k for k in self.REQUIRED_KEYS if k not in info]
             if missing:
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{self.ann_file}: data_list[{i}] lacks {", ".join(missing)}'
                 )
             # Ids name label files and pictures downstream: refuse any that could leave a folder.
@@ -190,7 +190,7 @@ class VoDDataset(Det3DDataset):
             )
         elif dataset == 'VoD':
             hint = ' (no prompts); convert the release without --no-prompts for prompts'
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{self.ann_file}: metainfo.dataset is {dataset!r}, expected "{self.DATASET}"{hint}'
         )
 
@@ -201,7 +201,7 @@ class VoDDataset(Det3DDataset):
         info['cam2img'] = np.asarray(cam['cam2img'], dtype=np.float64)
         info['lidar2img'] = np.asarray(cam['lidar2img'], dtype=np.float64)
         if self.modality.get('use_camera') and cam.get('img_path') is None:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: frame {info["frame_id"]} has no image_2 file but '
                 f'modality.use_camera is set'
             )

@@ -28,7 +28,7 @@ from mmengine.config import Config
 from mmengine.registry import RUNNERS
 from mmengine.runner import Runner
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 
 #: The loaders whose datasets receive the top-level ``data_root``.
 LOADER_KEYS = ('train_dataloader', 'val_dataloader', 'test_dataloader')
@@ -151,7 +151,7 @@ class Talk2RadarRunner(Runner):
         loaders = [(f'{n}_dataloader', getattr(self, f'_{n}_dataloader', None)) for n in names]
         problems = missing_info_files(loaders, self._data_root_keys)
         if problems:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 '; '.join(problems) + '. Point the config at the data with `--cfg-options '
                 'data_root=DIR` (configs/README.md), or write the info files with '
                 '`t2r create-data`.'

@@ -10,7 +10,7 @@ be written, and a failed run must leave the previous outputs as they were. So:
   temporary file in the same folder and rename it over the target when it is complete;
 - :func:`replace_dir` builds a whole folder beside the target and swaps it in at the end.
 
-Errors are :class:`~t2r_plugin.errors.Talk2RadarDataError` naming the path (one line at the
+Errors are :class:`~t2r_plugin.errors.InvalidInputError` naming the path (one line at the
 command line). Light: the standard library only.
 """
 
@@ -24,7 +24,7 @@ import shutil
 import tempfile
 from typing import Any, BinaryIO, Callable, Iterator, Sequence, Union
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 
 PathLike = Union[str, os.PathLike]
 
@@ -47,26 +47,24 @@ def check_output_file(path: PathLike, what: str = 'output file') -> str:
         what: What it is (``'--json file'``), for the message.
 
     Raises:
-        Talk2RadarDataError: The path is a folder, its folder does not exist or is a file,
+        InvalidInputError: The path is a folder, its folder does not exist or is a file,
             or no file can be created there (read-only, no permission).
     """
     path = os.fspath(path)
     if not str(path).strip():
-        raise Talk2RadarDataError(f'{what}: empty path')
+        raise InvalidInputError(f'{what}: empty path')
     if osp.isdir(path):
-        raise Talk2RadarDataError(f'{path}: {what} is a folder')
+        raise InvalidInputError(f'{path}: {what} is a folder')
     folder = osp.dirname(osp.abspath(path))
     if not osp.exists(folder):
-        raise Talk2RadarDataError(
-            f'{path}: cannot write the {what}: folder {folder} does not exist'
-        )
+        raise InvalidInputError(f'{path}: cannot write the {what}: folder {folder} does not exist')
     if not osp.isdir(folder):
-        raise Talk2RadarDataError(f'{path}: cannot write the {what}: {folder} is not a folder')
+        raise InvalidInputError(f'{path}: cannot write the {what}: {folder} is not a folder')
     try:
         with tempfile.NamedTemporaryFile(dir=folder, prefix='.t2r-write-check-'):
             pass
     except OSError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: cannot write the {what} ({err.strerror or err})'
         ) from None
     return str(path)
@@ -138,7 +136,7 @@ def temporary_sibling(path: PathLike, what: str) -> str:
     try:
         return tempfile.mkdtemp(dir=osp.dirname(path), prefix=f'.{osp.basename(path)}.{what}-')
     except OSError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: cannot write in {osp.dirname(path)} ({err.strerror or err})'
         ) from None
 
@@ -194,22 +192,22 @@ def check_replaceable_dir(
         The absolute path; its parent folder exists afterwards.
 
     Raises:
-        Talk2RadarDataError: A file at ``path``, a non-empty folder without ``overwrite``, or
+        InvalidInputError: A file at ``path``, a non-empty folder without ``overwrite``, or
             with ``overwrite`` a folder that holds none of ``markers``.
     """
     if not str(os.fspath(path)).strip():
-        raise Talk2RadarDataError(f'empty path given for the {what}')
+        raise InvalidInputError(f'empty path given for the {what}')
     path = osp.abspath(os.fspath(path))
     if osp.lexists(path) and not osp.isdir(path):
-        raise Talk2RadarDataError(f'{path}: exists and is not a folder; cannot write the {what}')
+        raise InvalidInputError(f'{path}: exists and is not a folder; cannot write the {what}')
     entries = os.listdir(path) if osp.isdir(path) else []
     if entries and not overwrite:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: folder is not empty ({len(entries)} entries); pass --overwrite to replace '
             f'it as a whole, or choose a new folder'
         )
     if entries and not set(entries) & set(markers):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: --overwrite replaces a {what} only, and this folder holds none of '
             f'{", ".join(markers)}; remove it yourself if it is meant to go'
         )

@@ -26,7 +26,7 @@ import pickle
 import re
 from typing import Any, Dict, Optional, Tuple, Union
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError, UnsafeFileError
 
 #: File name endings read as pickles and as JSON.
 PICKLE_SUFFIXES: Tuple[str, ...] = ('.pkl', '.pickle')
@@ -70,14 +70,10 @@ _COLLECTIONS = frozenset(('OrderedDict',))
 _FILE_ID = re.compile(r'[A-Za-z0-9_-][A-Za-z0-9_.-]{0,127}')
 
 
-class RefusedGlobalError(pickle.UnpicklingError):
-    """An info pickle names a global outside the allowlist (it would run code)."""
-
-
 def _latin1_encode(text: str, encoding: str = 'latin1') -> bytes:
     """``_codecs.encode`` as pickle protocol 2 uses it for ``bytes`` (latin-1 only)."""
     if encoding.lower().replace('-', '').replace('_', '') != 'latin1' or not isinstance(text, str):
-        raise RefusedGlobalError(f'_codecs.encode with encoding {encoding!r} (only latin1)')
+        raise UnsafeFileError(f'_codecs.encode with encoding {encoding!r} (only latin1)')
     return text.encode('latin1')
 
 
@@ -87,11 +83,11 @@ class InfoUnpickler(pickle.Unpickler):
     Allowed: the builtin containers and scalars, ``collections.OrderedDict``, numpy arrays,
     numpy scalars and dtypes (including numpy's concrete ``numpy.dtypes.*DType`` classes), and
     ``_codecs.encode`` restricted to latin-1 (pickle protocol 2 writes ``bytes`` with it).
-    Anything else raises :class:`RefusedGlobalError` before it is imported.
+    Anything else raises :class:`UnsafeFileError` before it is imported.
     """
 
     def find_class(self, module: str, name: str) -> Any:
-        """Resolve ``module.name`` if allowed, else raise :class:`RefusedGlobalError`."""
+        """Resolve ``module.name`` if allowed, else raise :class:`UnsafeFileError`."""
         # Python 2 names (``__builtin__``, ``copy_reg``), as protocol 0-2 pickles write them.
         mod, attr = _compat_pickle.NAME_MAPPING.get((module, name), (module, name))
         mod = _compat_pickle.IMPORT_MAPPING.get(mod, mod)
@@ -104,7 +100,7 @@ class InfoUnpickler(pickle.Unpickler):
             or (mod == 'numpy.dtypes' and re.fullmatch(r'[A-Za-z0-9]+DType', attr) is not None)
         )
         if not allowed:
-            raise RefusedGlobalError(f'{module}.{name}')
+            raise UnsafeFileError(f'{module}.{name}')
         return super().find_class(module, name)
 
 
@@ -116,20 +112,20 @@ def safe_unpickle(data: Union[bytes, io.BufferedIOBase], source: str) -> Any:
         source: File name for error messages.
 
     Raises:
-        Talk2RadarDataError: A refused global (naming it), or a file that is not a readable
+        InvalidInputError: A refused global (naming it), or a file that is not a readable
             pickle.
     """
     stream = io.BytesIO(data) if isinstance(data, (bytes, bytearray)) else data
     try:
         return InfoUnpickler(stream).load()
-    except RefusedGlobalError as err:
-        raise Talk2RadarDataError(
+    except UnsafeFileError as err:
+        raise InvalidInputError(
             f'{source}: refused to load: the pickle asks for {err}, which an info file never '
             f'holds (info pickles are read with an allowlist: builtin containers and scalars, '
             f'numpy arrays; see docs/data.md, "Trusted and untrusted files")'
         ) from None
     except Exception as err:  # truncated or foreign files raise many types
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: not a readable info pickle ({type(err).__name__}: {err})'
         ) from None
 
@@ -140,7 +136,7 @@ def _read_bytes(path: str, backend_args: Optional[dict]) -> bytes:
 
         return get(path, backend_args=backend_args)
     if not osp.isfile(path):
-        raise Talk2RadarDataError(f'{path}: info file not found (write it with `t2r create-data`)')
+        raise InvalidInputError(f'{path}: info file not found (write it with `t2r create-data`)')
     with open(path, 'rb') as f:
         return f.read()
 
@@ -157,13 +153,13 @@ def load_info_file(path: Union[str, os.PathLike], backend_args: Optional[dict] =
         The file's object (for Talk2Radar infos ``dict(metainfo=..., data_list=[...])``).
 
     Raises:
-        Talk2RadarDataError: Missing file, unsupported ending, refused pickle global, or a
+        InvalidInputError: Missing file, unsupported ending, refused pickle global, or a
             file that does not decode; always naming the file.
     """
     path = str(path)
     suffix = osp.splitext(path)[1].lower()
     if suffix not in PICKLE_SUFFIXES + JSON_SUFFIXES:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: info files are .pkl or .json (t2r create-data --format), got '
             f'{suffix or "no ending"!r}'
         )
@@ -173,11 +169,11 @@ def load_info_file(path: Union[str, os.PathLike], backend_args: Optional[dict] =
     try:
         return json.loads(data.decode('utf-8-sig'))
     except UnicodeDecodeError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: not UTF-8 text (byte 0x{data[err.start]:02x} at offset {err.start})'
         ) from None
     except json.JSONDecodeError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}:{err.lineno}: not valid JSON ({err.msg}, column {err.colno})'
         ) from None
 
@@ -188,13 +184,13 @@ def info_data_root(path: Union[str, os.PathLike]) -> str:
     The dataset root of a config that sets none (the data the file was converted from).
 
     Raises:
-        Talk2RadarDataError: The file is unreadable or names no data root.
+        InvalidInputError: The file is unreadable or names no data root.
     """
     raw = load_info_file(path)
     meta = raw.get('metainfo') if isinstance(raw, dict) else None
     root = meta.get('data_root') if isinstance(meta, dict) else None
     if not isinstance(root, str) or not root:
-        raise Talk2RadarDataError(f'{path}: metainfo has no data_root; pass data_root')
+        raise InvalidInputError(f'{path}: metainfo has no data_root; pass data_root')
     return root
 
 
@@ -207,16 +203,16 @@ def check_file_id(value: Any, what: str, source: str) -> str:
         source: The info file (and sample), for the message.
 
     Raises:
-        Talk2RadarDataError: An id holding a path separator, ``..``, a NUL, a leading dot,
+        InvalidInputError: An id holding a path separator, ``..``, a NUL, a leading dot,
             characters other than letters, digits, ``_ - .``, or more than 128 characters.
     """
     if isinstance(value, bool) or not isinstance(value, (str, int)):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: {what} {value!r} is a {type(value).__name__}, not an id'
         )
     text = str(value)
     if not _FILE_ID.fullmatch(text) or '..' in text:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: {what} {text!r} cannot name a file (ids are 1-128 letters, digits, '
             f"'_', '-' and inner '.', without path separators or '..')"
         )
@@ -228,10 +224,10 @@ def check_sample_idx(value: Any, source: str) -> int:
     if isinstance(value, bool) or not (
         isinstance(value, int) or (isinstance(value, str) and value.isdigit())
     ):
-        raise Talk2RadarDataError(f'{source}: sample_idx {value!r} is not a non-negative integer')
+        raise InvalidInputError(f'{source}: sample_idx {value!r} is not a non-negative integer')
     idx = int(value)
     if idx < 0:
-        raise Talk2RadarDataError(f'{source}: sample_idx {value!r} is negative')
+        raise InvalidInputError(f'{source}: sample_idx {value!r} is negative')
     return idx
 
 
@@ -247,4 +243,4 @@ def info_file_bytes(obj: Dict[str, Any], path: Union[str, os.PathLike]) -> bytes
         return json.dumps(obj, separators=(',', ':')).encode('utf-8')
     if suffix in PICKLE_SUFFIXES:
         return pickle.dumps(obj, protocol=2)
-    raise Talk2RadarDataError(f'{path}: info files are .pkl or .json, got {suffix!r}')
+    raise InvalidInputError(f'{path}: info files are .pkl or .json, got {suffix!r}')

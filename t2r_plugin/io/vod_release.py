@@ -1,6 +1,6 @@
 """Point files and the release layout of a Talk2Radar / View-of-Delft (KITTI-style) folder.
 
-Every reader raises :class:`~t2r_plugin.errors.Talk2RadarDataError` with the file name and the
+Every reader raises :class:`~t2r_plugin.errors.InvalidInputError` with the file name and the
 problem instead of letting numpy fail deep inside. Nothing here imports torch or mmdet3d, so the
 converter and the synthetic generator stay light. Label and calibration files are read and
 written by :mod:`t2r_plugin.io.kitti`.
@@ -29,7 +29,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import read_text_lines
 
 #: Point-sensor folder name -> number of float32 features per point.
@@ -90,7 +90,7 @@ KNOWN_CLASS_NAMES: Tuple[str, ...] = (
 def sensor_num_features(sensor: str) -> int:
     """Number of float32 features per point of a sensor folder (7 radar, 4 LiDAR)."""
     if sensor not in SENSOR_NUM_FEATURES:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'unknown sensor {sensor!r}; expected one of {sorted(SENSOR_NUM_FEATURES)}'
         )
     return SENSOR_NUM_FEATURES[sensor]
@@ -102,7 +102,7 @@ def default_feature_names(num_features: int) -> Tuple[str, ...]:
         return RADAR_FEATURES
     if num_features == len(LIDAR_FEATURES):
         return LIDAR_FEATURES
-    raise Talk2RadarDataError(
+    raise InvalidInputError(
         f'no default feature names for {num_features}-column points; pass feature_names '
         f'(radar files have {len(RADAR_FEATURES)}, LiDAR files {len(LIDAR_FEATURES)})'
     )
@@ -133,23 +133,23 @@ def points_from_bytes(
         raise ValueError(f"nonfinite must be 'error' or 'drop', got {nonfinite!r}")
     row_bytes = 4 * num_features
     if len(buf) % row_bytes != 0:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: size {len(buf)} bytes is not a multiple of {num_features} features x 4 '
             f'bytes ({row_bytes}); wrong sensor or truncated file'
         )
     points = np.frombuffer(buf, dtype=np.float32).reshape(-1, num_features)
     if points.shape[0] == 0 and not allow_empty:
-        raise Talk2RadarDataError(f'{path}: empty point cloud (0 points)')
+        raise InvalidInputError(f'{path}: empty point cloud (0 points)')
     finite = np.isfinite(points).all(axis=1)
     num_bad = int((~finite).sum())
     if num_bad:
         if nonfinite == 'error':
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{path}: {num_bad} of {points.shape[0]} points hold NaN or inf values'
             )
         points = points[finite]
         if points.shape[0] == 0 and not allow_empty:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{path}: no finite points left after dropping {num_bad} NaN/inf rows'
             )
     return np.ascontiguousarray(points), num_bad
@@ -164,7 +164,7 @@ def read_points(
         Array of shape (N, num_features), float32.
     """
     if not osp.isfile(path):
-        raise Talk2RadarDataError(f'{path}: point file not found')
+        raise InvalidInputError(f'{path}: point file not found')
     with open(path, 'rb') as f:
         buf = f.read()
     points, _ = points_from_bytes(buf, num_features, path, allow_empty, nonfinite)
@@ -187,10 +187,10 @@ def check_points_file(path: str, num_features: int, full: bool = True) -> int:
             a LiDAR file in a radar folder); else only the size.
     """
     if not osp.isfile(path):
-        raise Talk2RadarDataError(f'{path}: point file not found')
+        raise InvalidInputError(f'{path}: point file not found')
     size = osp.getsize(path)
     if size % (4 * num_features) != 0:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{path}: size {size} bytes is not a multiple of {num_features} features x 4 '
             f'bytes ({4 * num_features}); wrong sensor or truncated file'
         )
@@ -206,7 +206,7 @@ def check_points_file(path: str, num_features: int, full: bool = True) -> int:
         check_point_layout(points, names, path)
         return points.shape[0]
     if size == 0:
-        raise Talk2RadarDataError(f'{path}: empty point cloud (0 points)')
+        raise InvalidInputError(f'{path}: empty point cloud (0 points)')
     return size // (4 * num_features)
 
 
@@ -217,7 +217,7 @@ def check_points_file(path: str, num_features: int, full: bool = True) -> int:
 def check_class_name(name: str, source: str, extra_names: Sequence[str] = ()) -> None:
     """Raise when ``name`` is not a VoD/KITTI class string (a typo or a foreign label set)."""
     if name not in KNOWN_CLASS_NAMES and name not in extra_names:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: unknown class name {name!r}; known VoD/KITTI names are '
             f'{", ".join(KNOWN_CLASS_NAMES)} (pass unknown_classes="ignore" to keep it as an '
             f'ignored instance)'
@@ -235,21 +235,21 @@ def clean_prompt(text: str, source: str) -> str:
         source: ``file:line`` (or a manifest ``file:line``) for the error message.
 
     Raises:
-        Talk2RadarDataError: NUL characters, lone surrogates, or an empty prompt.
+        InvalidInputError: NUL characters, lone surrogates, or an empty prompt.
     """
     if '\x00' in text:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: NUL character in the prompt (column {text.index(chr(0)) + 1})'
         )
     try:
         text.encode('utf-8')
     except UnicodeEncodeError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: the prompt is not valid Unicode (lone surrogate at column {err.start + 1})'
         ) from None
     text = ' '.join(text.replace('\ufeff', ' ').split())
     if not text:
-        raise Talk2RadarDataError(f'{source}: empty prompt')
+        raise InvalidInputError(f'{source}: empty prompt')
     return text
 
 
@@ -263,7 +263,7 @@ def read_prompt(path: str) -> str:
         if line.replace('\ufeff', '').strip() or '\x00' in line:
             parts.append(clean_prompt(line, f'{path}:{lineno}'))
     if not parts:
-        raise Talk2RadarDataError(f'{path}: empty prompt file')
+        raise InvalidInputError(f'{path}: empty prompt file')
     return ' '.join(parts)
 
 
@@ -284,7 +284,7 @@ def read_image_shape(path: str) -> Tuple[int, int]:
         with Image.open(path) as img:
             width, height = img.size
     except Exception as err:  # PIL raises many types for broken files
-        raise Talk2RadarDataError(f'{path}: cannot read image size ({err})') from None
+        raise InvalidInputError(f'{path}: cannot read image size ({err})') from None
     return int(height), int(width)
 
 
@@ -293,7 +293,7 @@ def read_split(path: str) -> List[str]:
     ids = [line.strip() for line in read_text_lines(path, 'split') if line.strip()]
     for lineno, frame_id in enumerate(ids, 1):
         if not frame_id.replace('_', '').isalnum():
-            raise Talk2RadarDataError(f'{path}: bad frame id {frame_id!r} (entry {lineno})')
+            raise InvalidInputError(f'{path}: bad frame id {frame_id!r} (entry {lineno})')
     return ids
 
 
@@ -361,15 +361,15 @@ def find_sensor_folder(root: str, sensor: Optional[str] = None) -> SensorFolder:
             folder (the other name is used when only it exists).
 
     Raises:
-        Talk2RadarDataError: Naming the places looked at: no such folder, an unknown sensor,
+        InvalidInputError: Naming the places looked at: no such folder, an unknown sensor,
             a sensor folder whose name says another sensor, or a root without the sensor.
     """
     if sensor is not None:
         sensor_num_features(sensor)
     if not osp.exists(root):
-        raise Talk2RadarDataError(f'{root}: dataset root not found')
+        raise InvalidInputError(f'{root}: dataset root not found')
     if not osp.isdir(root):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{root}: not a folder (expected the dataset root or a sensor folder)'
         )
     root = osp.normpath(root)
@@ -384,13 +384,13 @@ def find_sensor_folder(root: str, sensor: Optional[str] = None) -> SensorFolder:
         known = name in SENSOR_NUM_FEATURES
         if sensor is None:
             if not known:
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{root}: a sensor folder named {name!r}, which names no sensor; pass the '
                     f'sensor (one of {sorted(SENSOR_NUM_FEATURES)})'
                 )
             sensor = name
         elif known and not same_sensor(name, sensor):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{root}: this is the {name!r} sensor folder, but the sensor given is '
                 f'{sensor!r} (its points have another width); pass --sensor {name}'
             )
@@ -405,7 +405,7 @@ def find_sensor_folder(root: str, sensor: Optional[str] = None) -> SensorFolder:
         else '; expected the dataset root (holding lidar/, radar_5frames/, ...) or a sensor '
         'folder (holding training/, testing/)'
     )
-    raise Talk2RadarDataError(
+    raise InvalidInputError(
         f'{root}: no {wanted!r} sensor folder (looked for {" and ".join(looked)}, and for '
         f'training/ or testing/ in {root}){hint}'
     )
@@ -413,7 +413,7 @@ def find_sensor_folder(root: str, sensor: Optional[str] = None) -> SensorFolder:
 
 def _check_parts(folder: SensorFolder) -> None:
     if not any(osp.isdir(osp.join(folder.path, part)) for part in ('training', 'testing')):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{folder.path}: sensor folder without training/ or testing/ (not a VoD sensor folder)'
         )
 

@@ -6,24 +6,18 @@ layers live). Custom detectors
 import the building blocks from here, e.g. ``from t2r_plugin.models import GatedGraphFusion``.
 
 Layout, from the bottom up: ``layers/`` (deformable-sampling operators, DCN conv layers),
-``text_encoders.py``, ``fusion/`` (GGF and the HDP / MHCA baselines), ``necks/`` (Deformable
+``text_encoders.py``, ``text_fusion/`` (a prompt into a BEV map: GGF and the HDP / MHCA
+baselines), ``sensor_fusion/`` (the BEV maps of several sensors into one), ``necks/`` (Deformable
 FPN, ASPP, CSP-FPN on one upsample-and-concat base), ``heads/`` (CenterPoint head without
 velocity) and ``detectors/``. T-RadarNet's data flow through these files is stated in
 :mod:`t2r_plugin.models.detectors.text_conditioned`.
 """
 
 from .detectors import TextConditionedMixin, build_text_conditioned_detector, text_conditioned_class
-from .fusion import (
-    BaseFusion,
-    CrossAttentionFusion,
-    GatedGraphFusion,
-    HadamardFusion,
-    MultiStageFusion,
-    max_relative_aggregate,
-)
 from .heads import CenterHeadNoVelocity
 from .layers import DCNAuto, DCNTorch, DCNv2Auto, DCNv2Torch
 from .necks import CSPFPN, ASPPNeck, DeformableFPN
+from .sensor_fusion import BaseSensorFusion
 from .text_encoders import (
     BiGRUTextEncoder,
     HFTextEncoder,
@@ -31,6 +25,14 @@ from .text_encoders import (
     masked_max_pool,
     masked_mean_pool,
     resolve_text_model,
+)
+from .text_fusion import (
+    BaseFusion,
+    CrossAttentionFusion,
+    GatedGraphFusion,
+    HadamardFusion,
+    MultiStageFusion,
+    max_relative_aggregate,
 )
 
 __all__ = [
@@ -46,6 +48,7 @@ __all__ = [
     'HadamardFusion',
     'CrossAttentionFusion',
     'BaseFusion',
+    'BaseSensorFusion',
     'DeformableFPN',
     'ASPPNeck',
     'CSPFPN',

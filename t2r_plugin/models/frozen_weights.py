@@ -23,12 +23,10 @@ from typing import Dict, List, Optional
 import torch
 from torch import nn
 
+from t2r_plugin.errors import FrozenWeightsMismatchError
+
 #: Metadata key (of the module owning the frozen submodule) in a slim state dict.
 METADATA_KEY = 'omitted_frozen_weights'
-
-
-class FrozenWeightsMismatch(RuntimeError):
-    """A slim checkpoint was saved with other frozen weights than the ones rebuilt here."""
 
 
 def weights_sha1(module: nn.Module) -> str:
@@ -102,7 +100,7 @@ def _fill_in(
     """Load pre-hook: put the rebuilt weights into a state dict without them, after checking.
 
     Raises:
-        FrozenWeightsMismatch: The checkpoint recorded another SHA-1 than the rebuilt weights'.
+        FrozenWeightsMismatchError: The checkpoint recorded another SHA-1 than the rebuilt weights'.
     """
     state = module._frozen_weights
     frozen = getattr(module, state.name)
@@ -121,7 +119,7 @@ def _fill_in(
     # checkpoint records their SHA-1 (a state dict that lost its metadata does not).
     record = local_metadata.get(METADATA_KEY)
     if record is not None and record.get('sha1') != _sha1(module):
-        raise FrozenWeightsMismatch(
+        raise FrozenWeightsMismatchError(
             f'{prefix[:-1] or type(module).__name__}: the checkpoint was saved without the '
             f'frozen weights of {record.get("submodule")!r} (from {record.get("source")}, SHA-1 '
             f'{record.get("sha1")}), and the weights rebuilt here from {state.source} differ '

@@ -6,7 +6,7 @@ The camera view beside the BEV, interactive 3D pages, and mmdet3d's visualizer i
 from t2r_plugin.visualization.bev import render_bev
 from t2r_plugin.visualization.html import scene_page, write_html
 from t2r_plugin.visualization.scene import render_scene, scene_figure
-from t2r_plugin.visualization.visualizer import Talk2RadarBEVVisualizer, Talk2RadarVisualizer
+from t2r_plugin.visualization.visualizer import Talk2RadarVisualizer
 
 __all__ = [
     'render_bev',
@@ -15,5 +15,4 @@ __all__ = [
     'scene_page',
     'write_html',
     'Talk2RadarVisualizer',
-    'Talk2RadarBEVVisualizer',
 ]

@@ -3,11 +3,12 @@
 Geometry: box corners come from mmdet3d's ``LiDARInstance3DBoxes`` (sensor frame), points and
 corners go to the rectified camera frame with the frame's ``lidar2cam`` (``R0_rect @
 Tr_velo_to_cam``) and into pixels with ``cam2img`` (P2) through
-:func:`t2r_plugin.io.kitti.project_points` / :func:`~t2r_plugin.io.kitti.project_segments`, the
-one projection of the tree. What is behind the camera is never projected: points there are
-left out, and box edges that reach behind it are cut at the near plane first (a point behind
-the camera would land mirrored on the wrong side of the image). What falls outside the image
-is cut at its border (:func:`clip_segments_to_image`).
+:func:`t2r_plugin.io.geometry.project_points` /
+:func:`~t2r_plugin.io.geometry.project_segments`, the one projection of the tree. What is
+behind the camera is never projected: points there are left out, and box edges that reach
+behind it are cut at the near plane first (a point behind the camera would land mirrored on
+the wrong side of the image). What falls outside the image is cut at its border
+(:func:`clip_segments_to_image`).
 """
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ import numpy as np
 import torch
 from mmdet3d.structures import LiDARInstance3DBoxes
 
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.io.kitti import NEAR_PLANE, project_points, project_segments
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.geometry import NEAR_PLANE, project_points, project_segments
 from t2r_plugin.visualization.boxes import BoxLayer, place_labels
 
 
@@ -149,17 +150,17 @@ def load_image(path: str) -> np.ndarray:
     """An ``image_2`` file as (H, W, 3) uint8 RGB.
 
     Raises:
-        Talk2RadarDataError: The file is missing or not an image.
+        InvalidInputError: The file is missing or not an image.
     """
     if not os.path.isfile(path):
-        raise Talk2RadarDataError(f'{path}: image file not found')
+        raise InvalidInputError(f'{path}: image file not found')
     try:
         from PIL import Image
 
         with Image.open(path) as img:
             return np.asarray(img.convert('RGB'))
     except Exception as err:  # PIL raises many types for broken files
-        raise Talk2RadarDataError(f'{path}: cannot read the image ({err})') from None
+        raise InvalidInputError(f'{path}: cannot read the image ({err})') from None
 
 
 def draw_camera(

@@ -199,8 +199,3 @@ class Talk2RadarVisualizer(Det3DLocalVisualizer):
         if kind not in self._told:
             self._told.add(kind)
             print_log(f'{type(self).__name__}: {message}', logger='current', level=30)
-
-
-@VISUALIZERS.register_module()
-class Talk2RadarBEVVisualizer(Talk2RadarVisualizer):
-    """The former name of :class:`Talk2RadarVisualizer` (kept so older configs still load)."""

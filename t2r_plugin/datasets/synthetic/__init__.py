@@ -1,8 +1,9 @@
 """A synthetic Talk2Radar dataset: physically consistent 4D-radar scenes with grounded prompts.
 
 Modules: :mod:`.grammar` (the prompt grammar), :mod:`.scene` (agents, radar returns, labels,
-:func:`synthesize_frame`) and :mod:`.writer` (files, :func:`generate_dataset`). Light: numpy
-only, so ``t2r synth`` imports no torch.
+:func:`synthesize_frame`) and :mod:`.writer` (files, :func:`generate_dataset`); and
+:mod:`.talk2car`, a synthetic Talk2Car set (nuScenes tables, sweeps and commands) for the
+Talk2Car converter, dataset and metric. Light: numpy only, so ``t2r synth`` imports no torch.
 
 The output has the layout of the Talk2Radar / VoD release and is read by the converter
 unchanged; each sensor folder (any of ``radar``, ``radar_3_scans``, ``radar_5frames``,

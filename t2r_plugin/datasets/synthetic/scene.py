@@ -18,16 +18,10 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from t2r_plugin.datasets.vod_io import SENSOR_NUM_SCANS, VOD_IMAGE_SHAPE
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.io.kitti import (
-    KittiObject,
-    calib_to_matrices,
-    clip_image_boxes,
-    image_box_extent,
-    observation_angle,
-    wrap_angle,
-)
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.geometry import clip_image_boxes, image_box_extent, observation_angle, wrap_angle
+from t2r_plugin.io.kitti import KittiObject, calib_to_matrices
+from t2r_plugin.io.vod_release import SENSOR_NUM_SCANS, VOD_IMAGE_SHAPE
 
 from .grammar import GroundingQuery, ObjectKinematics, referents_of, render_query, sample_query
 
@@ -248,7 +242,8 @@ def kitti_labels(
 
     The bottom centre and heading go through ``lidar2cam`` (R0_rect @ Tr_velo_to_cam); the
     image box is the P2 projection of the 8 corners clipped to the image
-    (:func:`t2r_plugin.io.kitti.image_box_extent`, :func:`~t2r_plugin.io.kitti.clip_image_boxes`),
+    (:func:`t2r_plugin.io.geometry.image_box_extent`,
+    :func:`~t2r_plugin.io.geometry.clip_image_boxes`),
     ``truncated`` the share of that box outside the image, ``alpha = rotation_y - atan2(x, z)``
     and ``occluded`` (0/1/2) the share of the image box covered by nearer objects (<10 %,
     <50 %, more).
@@ -662,7 +657,7 @@ def synthesize_frame(
         The :class:`SyntheticFrame`.
     """
     if sensor not in SENSOR_NUM_SCANS and sensor != 'lidar':
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'unknown synthetic sensor {sensor!r}; expected one of '
             f'{sorted(SENSOR_NUM_SCANS) + ["lidar"]}'
         )

@@ -1,8 +1,8 @@
 """Writes synthetic frames exactly as the Talk2Radar / VoD release lays them out.
 
 Every sensor folder is a KITTI root of its own (``<out>/<sensor>/ImageSets``, ``training/``,
-``testing/``; see :mod:`t2r_plugin.datasets.vod_io`); test frames go to ``testing/`` without
-``label_2``. Points go through :mod:`t2r_plugin.datasets.vod_io`, labels and calibration
+``testing/``; see :mod:`t2r_plugin.io.vod_release`); test frames go to ``testing/`` without
+``label_2``. Points go through :mod:`t2r_plugin.io.vod_release`, labels and calibration
 through :mod:`t2r_plugin.io.kitti`; the same seed gives byte-identical files.
 """
 
@@ -18,15 +18,15 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from t2r_plugin.datasets.vod_io import (
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.kitti import format_label_line, write_calib
+from t2r_plugin.io.outputs import describe_os_error
+from t2r_plugin.io.vod_release import (
     SENSOR_NUM_FEATURES,
     SPLIT_PARTS,
     VOD_IMAGE_SHAPE,
     write_points,
 )
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.io.kitti import format_label_line, write_calib
-from t2r_plugin.io.outputs import describe_os_error
 from t2r_plugin.progress import track
 
 from .grammar import CATEGORIES
@@ -81,7 +81,7 @@ def _makedirs(path: str) -> None:
     try:
         os.makedirs(path, exist_ok=True)
     except OSError as err:
-        raise Talk2RadarDataError(f'cannot create a folder: {describe_os_error(err)}') from None
+        raise InvalidInputError(f'cannot create a folder: {describe_os_error(err)}') from None
 
 
 def _write_text(path: str, text: str) -> None:
@@ -121,23 +121,23 @@ def generate_dataset(
         object and class, mean prompt length, wall time.
     """
     if num_frames < 1:
-        raise Talk2RadarDataError(f'num_frames must be >= 1, got {num_frames}')
+        raise InvalidInputError(f'num_frames must be >= 1, got {num_frames}')
     if prompts_per_frame < 1:
-        raise Talk2RadarDataError(f'prompts_per_frame must be >= 1, got {prompts_per_frame}')
+        raise InvalidInputError(f'prompts_per_frame must be >= 1, got {prompts_per_frame}')
     sensors = list(sensors) if sensors is not None else [sensor]
     unknown = [s for s in sensors if s not in SENSOR_FOLDERS]
     if unknown or not sensors or len(set(sensors)) != len(sensors):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'sensors must be distinct names out of {list(SENSOR_FOLDERS)}, got {sensors}'
         )
     if osp.exists(out_dir) and not osp.isdir(out_dir):
-        raise Talk2RadarDataError(f'{out_dir}: output folder is an existing file')
+        raise InvalidInputError(f'{out_dir}: output folder is an existing file')
     try:
         return _generate(
             out_dir, num_frames, seed, prompts_per_frame, sensors, root_imagesets, prompts
         )
     except OSError as err:
-        raise Talk2RadarDataError(describe_os_error(err)) from None
+        raise InvalidInputError(describe_os_error(err)) from None
 
 
 def _generate(

@@ -15,7 +15,7 @@ import numpy as np
 from mmcv.transforms import BaseTransform
 from mmdet3d.registry import TRANSFORMS
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 
 #: Keys that mmdet3d's geometric augmentations leave in the results (even when they change
 #: nothing): the calibration no longer describes the points once any of them is present.
@@ -82,7 +82,7 @@ class CameraFOVFilter(BaseTransform):
         source = results.get('lidar_path', results.get('sample_idx', '?'))
         applied = [k for k in _AUGMENTATION_KEYS if k in results]
         if applied:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: CameraFOVFilter must come before the geometric augmentations in '
                 f'the pipeline (found {", ".join(applied)}): the calibration describes the '
                 f'points as loaded'
@@ -92,7 +92,7 @@ class CameraFOVFilter(BaseTransform):
             lidar2cam, cam2img = cam['lidar2cam'], cam['cam2img']
             shape = (int(cam['height']), int(cam['width']))
         except (KeyError, TypeError, ValueError) as err:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: CameraFOVFilter needs images.{self.cam} with lidar2cam, cam2img, '
                 f'height and width ({err!r})'
             ) from None

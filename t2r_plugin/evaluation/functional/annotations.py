@@ -1,7 +1,7 @@
 """KITTI annotations for the evaluation: per-frame dicts of arrays <-> instances / predictions.
 
 A KITTI *annotation* here is a dict of numpy arrays for one frame, the layout the official
-VoD devkit builds from a label file (so :mod:`t2r_plugin.evaluation.vod_eval` consumes it
+VoD devkit builds from a label file (so :mod:`t2r_plugin.evaluation.functional.vod_eval` consumes it
 directly)::
 
     name        (N,)   str     class name as written in the file
@@ -30,29 +30,19 @@ from typing import Dict, List, Sequence, Tuple, Union
 
 import numpy as np
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import EvaluationWarning, InvalidInputError
+from t2r_plugin.io.geometry import camera_box_corners, image_boxes, observation_angle, wrap_angle
 from t2r_plugin.io.kitti import (
     GEOMETRY_DECIMALS,
     KittiObject,
-    camera_box_corners,
     check_label_values,
     format_label_lines,
-    image_boxes,
-    observation_angle,
     parse_label_lines,
     read_label_file,
-    wrap_angle,
     write_label_file,
 )
 
 Annotation = Dict[str, np.ndarray]
-
-
-class Talk2RadarEvalWarning(UserWarning):
-    """Input that is evaluated with a documented fallback.
-
-    Missing prediction files, unknown class names, degenerate predicted boxes.
-    """
 
 
 def empty_annotation() -> Annotation:
@@ -181,12 +171,12 @@ def annotation_from_instances(instances: Sequence[dict], source: str) -> Annotat
             alpha, name = float(inst['alpha']), str(inst['name'])
             score = float(inst.get('score', 0.0) or 0.0)
         except (KeyError, TypeError, ValueError) as err:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: instance {k} lacks a valid field for evaluation ({err!r}); '
                 f'needs name, bbox, bbox_3d, truncated, occluded, alpha'
             ) from None
         if len(box3d) != 7 or len(bbox) != 4:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: instance {k} has bbox_3d of length {len(box3d)} (expected 7) '
                 f'or bbox of length {len(bbox)} (expected 4)'
             )
@@ -213,10 +203,10 @@ def predictions_to_annotation(
     """Convert one sample's 3D detections to a KITTI annotation in the camera frame.
 
     Boxes are converted with mmdet3d's ``convert_to(Box3DMode.CAM, lidar2cam)``; the image box
-    is the projection of the box with P2 (:func:`t2r_plugin.io.kitti.image_boxes`: near-plane
+    is the projection of the box with P2 (:func:`t2r_plugin.io.geometry.image_boxes`: near-plane
     clipping, clipped to the image). Boxes whose projection misses the image entirely are
     dropped (mmdet3d's KITTI rule), and so are boxes with a size that is 0 at the written
-    precision (counted in a :class:`Talk2RadarEvalWarning`); alpha is ``ry - atan2(x, z)``.
+    precision (counted in a :class:`EvaluationWarning`); alpha is ``ry - atan2(x, z)``.
 
     Args:
         bboxes_3d: ``BaseInstance3DBoxes`` (LiDAR/point-sensor or camera boxes), N boxes.
@@ -235,7 +225,7 @@ def predictions_to_annotation(
     from mmdet3d.structures import BaseInstance3DBoxes, Box3DMode, CameraInstance3DBoxes
 
     if not isinstance(bboxes_3d, BaseInstance3DBoxes):
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: bboxes_3d must be mmdet3d 3D boxes '
             f'(BaseInstance3DBoxes), got {type(bboxes_3d).__name__}'
         )
@@ -247,13 +237,13 @@ def predictions_to_annotation(
     ).reshape(-1)
     n = len(bboxes_3d)
     if len(scores) != n or len(labels) != n:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: {n} boxes but {len(scores)} scores and {len(labels)} labels'
         )
     if n == 0:
         return empty_annotation()
     if ((labels < 0) | (labels >= len(class_names))).any():
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: predicted labels {sorted(set(labels.tolist()))} out of range for '
             f'classes {list(class_names)}'
         )
@@ -266,7 +256,7 @@ def predictions_to_annotation(
         cam_boxes = bboxes_3d.convert_to(Box3DMode.CAM, rt)
     tensor = cam_boxes.tensor[:, :7].detach().cpu().double().numpy()
     if not (np.isfinite(tensor).all() and np.isfinite(scores).all()):
-        raise Talk2RadarDataError(f'{source}: predicted boxes or scores contain NaN/inf')
+        raise InvalidInputError(f'{source}: predicted boxes or scores contain NaN/inf')
     # A box whose size is 0 at the written precision cannot be a KITTI line (the reader
     # refuses it): such degenerate outputs (untrained models) are dropped and counted.
     degenerate = (np.round(tensor[:, 3:6], GEOMETRY_DECIMALS) <= 0).any(axis=1)
@@ -274,7 +264,7 @@ def predictions_to_annotation(
         warnings.warn(
             f'{source}: dropped {int(degenerate.sum())} of {n} predicted boxes with a '
             f'size that is not > 0 at {GEOMETRY_DECIMALS} decimals',
-            Talk2RadarEvalWarning,
+            EvaluationWarning,
             stacklevel=2,
         )
     corners = camera_box_corners(tensor[:, :3], tensor[:, 3:6], tensor[:, 6])

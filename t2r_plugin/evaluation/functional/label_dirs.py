@@ -16,7 +16,7 @@ import os.path as osp
 import shutil
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.outputs import check_output_file, temporary_sibling
 
 #: The folder names of KITTI ground truth inside a sensor folder's ``training``/``testing``.
@@ -84,17 +84,17 @@ def check_label_output_dirs(
         source: Who writes (e.g. the metric and its info file), for the message.
 
     Raises:
-        Talk2RadarDataError: Naming the argument, both folders and how they overlap; or an
+        InvalidInputError: Naming the argument, both folders and how they overlap; or an
             output path that exists and is not a folder.
     """
     ground_truth = list(ground_truth)
     for i, (what, folder) in enumerate(outputs):
         if osp.exists(folder) and not osp.isdir(folder):
-            raise Talk2RadarDataError(f'{source}: {what} {folder} exists and is not a folder')
+            raise InvalidInputError(f'{source}: {what} {folder} exists and is not a folder')
         for gt in ground_truth:
             relation = folder_relation(folder, gt)
             if relation:
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{source}: {what} {folder} {relation} the ground-truth folder {gt}; '
                     f'writing label files there would overwrite or mix with the ground truth. '
                     f'Choose a folder outside the dataset'
@@ -102,7 +102,7 @@ def check_label_output_dirs(
         for other_what, other in outputs[i + 1 :]:
             relation = folder_relation(folder, other)
             if relation:
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{source}: {what} {folder} {relation} {other_what} {other}; give each '
                     f'its own folder'
                 )
@@ -112,13 +112,13 @@ def prepare_output_dir(folder: str, what: str, source: str) -> None:
     """Create ``folder`` if needed and check that files can be written there (before the work).
 
     Raises:
-        Talk2RadarDataError: The folder cannot be created or written, naming it.
+        InvalidInputError: The folder cannot be created or written, naming it.
     """
     try:
         os.makedirs(folder, exist_ok=True)
         check_output_file(osp.join(folder, '.t2r-write-check'), f'{what} file')
     except OSError as err:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{source}: {what} {folder} cannot be created ({err.strerror or err})'
         ) from None
 

@@ -1,4 +1,4 @@
-"""Talk2Car grounding metric: BEV and 3D AP_A / AP_B of the referred objects (MSSG's table).
+"""Talk2Car grounding evaluation: BEV and 3D AP_A / AP_B of the referred objects (MSSG's table).
 
 Each evaluated sample is one command; its ground truth is the referred object (in the LiDAR
 frame, from the info file), its predictions the boxes and scores the model returns for the
@@ -14,21 +14,15 @@ MSSG, Cheng et al. 2023). The thresholds per referent group are configurable; wh
 are and where they come from is in docs/evaluation.md ("Talk2Car").
 
 The IoUs are mmdet3d's: ``LiDARInstance3DBoxes.overlaps`` (3D) and mmcv's
-``box_iou_rotated`` on the boxes' BEV rectangles, as ``overlaps`` computes it.
+``box_iou_rotated`` on the boxes' BEV rectangles, as ``overlaps`` computes it. The mmengine
+metric on these functions is :class:`~t2r_plugin.evaluation.metrics.Talk2CarMetric`.
 """
 
 from __future__ import annotations
 
-import os.path as osp
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
-from mmdet3d.registry import METRICS
-from mmengine.evaluator import BaseMetric
-from mmengine.logging import print_log
-
-from t2r_plugin.datasets.safe_load import check_sample_idx, load_info_file
-from t2r_plugin.errors import Talk2RadarDataError
 
 #: IoU thresholds of AP_A and AP_B per referent group (see :func:`iou_group`).
 DEFAULT_IOU_THRESHOLDS: Dict[str, Dict[str, float]] = dict(
@@ -70,7 +64,12 @@ def check_iou_thresholds(thresholds: Dict[str, Dict[str, float]]) -> Dict[str, D
     return out
 
 
-def _recall_grid(recall_points: int) -> np.ndarray:
+def recall_grid(recall_points: int) -> np.ndarray:
+    """The recall levels AP averages over: KITTI's R40 (1/40 ... 1) or R11 (0, 0.1, ... 1).
+
+    Raises:
+        ValueError: ``recall_points`` is neither 40 nor 11.
+    """
     if recall_points == 40:
         return np.arange(1, 41) / 40.0  # KITTI R40: recall 0 left out
     if recall_points == 11:
@@ -129,7 +128,7 @@ def average_precision(
     """
     if num_gt <= 0:
         raise ValueError('average_precision needs at least one ground-truth object')
-    grid = _recall_grid(recall_points)
+    grid = recall_grid(recall_points)
     order = np.argsort(-scores, kind='stable')
     hits = np.cumsum(tp[order])
     counts = np.arange(1, len(order) + 1)
@@ -199,158 +198,3 @@ def referent_boxes(info: dict) -> Tuple[np.ndarray, List[str]]:
         boxes.append([x, y, z - h / 2, length, w, h, yaw])  # infos store the gravity centre
         cats.append(inst.get('category', inst.get('name', '')))
     return np.asarray(boxes, dtype=np.float64).reshape(-1, 7), cats
-
-
-def _get(obj, key: str):
-    """Field of a data sample given as a dict (mmengine's evaluator) or a data element."""
-    if isinstance(obj, dict):
-        return obj[key]
-    if hasattr(obj, key):
-        return getattr(obj, key)
-    return obj.metainfo[key]
-
-
-@METRICS.register_module()
-class Talk2CarMetric(BaseMetric):
-    """BEV and 3D AP_A / AP_B (and top-1 accuracy) of Talk2Car commands.
-
-    Result keys (percent, Python floats; prefix ``Talk2Car/``): ``BEV_AP_A``, ``BEV_AP_B``,
-    ``3D_AP_A``, ``3D_AP_B``, the top-1 accuracies ``BEV_Acc_A`` ... (the best-scored box of a
-    command hits its referent), and ``num_commands``.
-
-    Args:
-        ann_file: The split's info file (``t2r create-data --dataset talk2car``); None (the
-            default) evaluates the info file of the dataset evaluated, which mmengine's loops
-            pass on in ``dataset_meta`` (``Talk2CarDataset`` puts its ``ann_file`` there).
-        iou_thresholds: ``{setting: {'vehicle': IoU, 'other': IoU}}``; default
-            :data:`DEFAULT_IOU_THRESHOLDS` (settings ``A`` and ``B``).
-        recall_points: 40 (KITTI R40, default) or 11.
-        collect_device: See :class:`mmengine.evaluator.BaseMetric`.
-        prefix: Key prefix (``Talk2Car`` when None).
-        backend_args: File backend arguments for loading ``ann_file``.
-    """
-
-    default_prefix = 'Talk2Car'
-
-    def __init__(
-        self,
-        ann_file: Optional[str] = None,
-        iou_thresholds: Optional[Dict[str, Dict[str, float]]] = None,
-        recall_points: int = 40,
-        collect_device: str = 'cpu',
-        prefix: Optional[str] = None,
-        backend_args: Optional[dict] = None,
-    ) -> None:
-        super().__init__(collect_device=collect_device, prefix=prefix)
-        self._ann_file = ann_file
-        self.iou_thresholds = check_iou_thresholds(
-            DEFAULT_IOU_THRESHOLDS if iou_thresholds is None else iou_thresholds
-        )
-        _recall_grid(recall_points)
-        self.recall_points = recall_points
-        self.backend_args = backend_args
-
-    @property
-    def ann_file(self) -> str:
-        """The info file evaluated: the one given, else the evaluated dataset's.
-
-        Raises:
-            Talk2RadarDataError: Neither is known, or they differ.
-        """
-        evaluated = (self.dataset_meta or {}).get('ann_file')
-        if self._ann_file is None:
-            if not evaluated:
-                raise Talk2RadarDataError(
-                    "Talk2CarMetric: no ann_file: set the evaluator's ann_file, or evaluate a "
-                    'dataset that names its info file in its metainfo (Talk2CarDataset does)'
-                )
-            return evaluated
-        if evaluated and osp.realpath(evaluated) != osp.realpath(self._ann_file):
-            raise Talk2RadarDataError(
-                f'Talk2CarMetric: ann_file {self._ann_file} is not the info file of the dataset '
-                f"evaluated ({evaluated}); leave ann_file unset to evaluate the dataset's"
-            )
-        return self._ann_file
-
-    def _load_infos(self) -> Dict[int, dict]:
-        if not osp.isfile(self.ann_file) and self.backend_args is None:
-            raise Talk2RadarDataError(f'{self.ann_file}: info file does not exist')
-        data = load_info_file(self.ann_file, self.backend_args)  # allowlist: runs no code
-        if not isinstance(data, dict) or not isinstance(data.get('data_list'), list):
-            raise Talk2RadarDataError(
-                f'{self.ann_file}: not a Talk2Car info file (needs a dict with metainfo and '
-                f'data_list)'
-            )
-        dataset = (data.get('metainfo') or {}).get('dataset')
-        if dataset != 'Talk2Car':
-            raise Talk2RadarDataError(
-                f'{self.ann_file}: metainfo.dataset is {dataset!r}, but Talk2CarMetric '
-                f'evaluates Talk2Car info files'
-            )
-        return {
-            check_sample_idx(d.get('sample_idx'), f'{self.ann_file}: data_list[{i}]'): d
-            for i, d in enumerate(data['data_list'])
-        }
-
-    def process(self, data_batch: dict, data_samples: Sequence) -> None:
-        """Keep each command's predicted boxes (first 7 numbers) and scores."""
-        for sample in data_samples:
-            pred = _get(sample, 'pred_instances_3d')
-            boxes = _get(pred, 'bboxes_3d')
-            tensor = getattr(boxes, 'tensor', boxes)
-            self.results.append(
-                dict(
-                    sample_idx=int(_get(sample, 'sample_idx')),
-                    boxes=np.asarray(tensor.detach().cpu().numpy()[:, :7], dtype=np.float64),
-                    scores=np.asarray(_get(pred, 'scores_3d').detach().cpu().numpy()),
-                )
-            )
-
-    def compute_metrics(self, results: List[dict]) -> Dict[str, float]:
-        """AP_A / AP_B and top-1 accuracies over the processed commands (percent)."""
-        infos = self._load_infos()
-        scores, ious, groups = [], {k: [] for k in KINDS}, []
-        for res in results:
-            info = infos.get(res['sample_idx'])
-            if info is None:
-                raise Talk2RadarDataError(
-                    f'{self.ann_file}: no command with sample_idx {res["sample_idx"]} (the '
-                    f'evaluator and the data loader read different info files?)'
-                )
-            gt, cats = referent_boxes(info)
-            bev, iou3d = box_ious(res['boxes'], gt)
-            scores.append(res['scores'])
-            ious['BEV'].append(bev)
-            ious['3D'].append(iou3d)
-            groups.append([iou_group(c) for c in cats])
-        if not any(groups):
-            raise Talk2RadarDataError(
-                f'{self.ann_file}: none of the {len(results)} evaluated commands has a referred '
-                f'object (test commands carry none): nothing to score'
-            )
-        metrics: Dict[str, float] = {}
-        for name, per_group in self.iou_thresholds.items():
-            thr = [np.array([per_group[g] for g in gs], dtype=np.float64) for gs in groups]
-            for kind in KINDS:
-                s, tp, num_gt = match_commands(scores, ious[kind], thr)
-                ap = average_precision(s, tp, num_gt, self.recall_points)
-                hits, total = top1_hits(scores, ious[kind], thr)
-                metrics[f'{kind}_AP_{name}'] = round(100.0 * ap, 4)
-                metrics[f'{kind}_Acc_{name}'] = round(100.0 * hits / total, 4)
-        metrics['num_commands'] = float(sum(bool(g) for g in groups))
-        print_log(self._table(metrics), logger='current')
-        return metrics
-
-    def _table(self, metrics: Dict[str, float]) -> str:
-        cols = [f'{k}_AP_{n}' for k in KINDS for n in self.iou_thresholds]
-        thr = ', '.join(
-            f'{n}: vehicle {g["vehicle"]:g} / other {g["other"]:g}'
-            for n, g in self.iou_thresholds.items()
-        )
-        return (
-            f'Talk2Car grounding ({int(metrics["num_commands"])} commands, R{self.recall_points}, '
-            f'IoU {thr})\n'
-            + '  '.join(f'{c:>9}' for c in cols)
-            + '\n'
-            + '  '.join(f'{metrics[c]:>9.2f}' for c in cols)
-        )

@@ -18,7 +18,7 @@ frames at once, on the few (detection, ground truth) pairs that pass the IoU thr
 per distinct set of detections a score threshold leaves in a frame.
 
 Plain arrays in, figures out: the inputs are per-frame annotation dicts
-(:mod:`t2r_plugin.evaluation.annotations`), the output a flat dict of floats.
+(:mod:`t2r_plugin.evaluation.functional.annotations`), the output a flat dict of floats.
 """
 
 from __future__ import annotations
@@ -30,14 +30,14 @@ from typing import Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from t2r_plugin.datasets.vod_io import KNOWN_CLASS_NAMES
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.evaluation.annotations import (
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.evaluation.functional.annotations import (
     Annotation,
-    Talk2RadarEvalWarning,
+    EvaluationWarning,
     empty_annotation,
     read_annotation,
 )
+from t2r_plugin.io.vod_release import KNOWN_CLASS_NAMES
 from t2r_plugin.progress import track
 
 #: Benchmark classes, in the devkit's order.
@@ -658,14 +658,14 @@ def evaluate_annotations(
 def _label_files(folder: str, what: str) -> Dict[str, str]:
     """Frame id -> path of the ``*.txt`` files directly in ``folder``."""
     if not os.path.isdir(folder):
-        raise Talk2RadarDataError(f'{what} folder {folder} does not exist')
+        raise InvalidInputError(f'{what} folder {folder} does not exist')
     files = {
         name[:-4]: os.path.join(folder, name)
         for name in os.listdir(folder)
         if name.endswith('.txt') and os.path.isfile(os.path.join(folder, name))
     }
     if not files:
-        raise Talk2RadarDataError(f'{what} folder {folder} contains no .txt label files')
+        raise InvalidInputError(f'{what} folder {folder} contains no .txt label files')
     return files
 
 
@@ -679,7 +679,7 @@ def _warn_unknown(names: np.ndarray, what: str) -> int:
         warnings.warn(
             f'{len(unknown)} {what} boxes have class names unknown to the VoD '
             f'benchmark ({examples}); they are never counted as any evaluated class',
-            Talk2RadarEvalWarning,
+            EvaluationWarning,
             stacklevel=3,
         )
     return len(unknown)
@@ -709,7 +709,7 @@ def evaluate_label_folders(
         ``num_unknown_gt_names`` and ``num_unknown_pred_names``.
 
     Raises:
-        Talk2RadarDataError: Missing or empty folders, malformed lines (file and line number),
+        InvalidInputError: Missing or empty folders, malformed lines (file and line number),
             NaN values, predictions for frames without ground truth, unknown ``frame_ids``.
     """
     gt_files = _label_files(gt_dir, 'ground-truth')
@@ -720,13 +720,13 @@ def evaluate_label_folders(
         frames = [str(f) for f in frame_ids]
         missing_gt = [f for f in frames if f not in gt_files]
         if missing_gt:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{len(missing_gt)} requested frames have no ground-truth '
                 f'file in {gt_dir}, e.g. {missing_gt[:5]}'
             )
     orphans = sorted(set(pred_files) - set(gt_files))
     if orphans:
-        raise Talk2RadarDataError(
+        raise InvalidInputError(
             f'{len(orphans)} prediction files in {pred_dir} have no ground-truth file in '
             f'{gt_dir}, e.g. {orphans[:5]}'
         )
@@ -745,14 +745,14 @@ def evaluate_label_folders(
         warnings.warn(
             f'{missing} of {len(frames)} frames have no prediction file in {pred_dir}; '
             f'they are evaluated as frames without detections',
-            Talk2RadarEvalWarning,
+            EvaluationWarning,
             stacklevel=2,
         )
     if unscored:
         warnings.warn(
             f'{unscored} prediction files in {pred_dir} have no score column; their '
             f'detections score 0',
-            Talk2RadarEvalWarning,
+            EvaluationWarning,
             stacklevel=2,
         )
     evaluator = VoDEvaluator(gt_annos, dt_annos)

@@ -1,60 +1,48 @@
-"""``Talk2RadarMetric``: the VoD protocol on Talk2Radar predictions, with the paper's breakdowns.
+"""``BaseVoDMetric``: the VoD protocol on the samples of an info file.
 
-:class:`BaseVoDMetric` is what it shares with ``VoDMetric``
-(:mod:`t2r_plugin.evaluation.vod_metric`, plain VoD detection): the info file, predictions to
-KITTI camera labels, label files and the VoD evaluator. Each evaluated sample is one prompt of
-one frame (its ground truth are the objects the prompt refers to), evaluated like a devkit
-frame. The metric converts predictions to KITTI camera labels with the sample's calibration
-(:func:`~t2r_plugin.evaluation.annotations.predictions_to_annotation`), round-trips ground
-truth and predictions through the label-line format (so the figures equal the official devkit
-run on the files it can write), and computes with
-:class:`~t2r_plugin.evaluation.vod_eval.VoDEvaluator`. Result keys: docs/evaluation.md.
+What ``Talk2RadarMetric`` (:mod:`~t2r_plugin.evaluation.metrics.talk2radar_metric`) and
+``VoDMetric`` (:mod:`~t2r_plugin.evaluation.metrics.vod_metric`, plain VoD detection) share:
+the metric converts predictions to KITTI camera labels with the sample's calibration
+(:func:`~t2r_plugin.evaluation.functional.annotations.predictions_to_annotation`), round-trips
+ground truth and predictions through the label-line format (so the figures equal the official
+devkit run on the files it can write), optionally writes both as label files, and computes
+with :class:`~t2r_plugin.evaluation.functional.vod_eval.VoDEvaluator`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import os.path as osp
 from collections import Counter
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from mmdet3d.registry import METRICS
-from mmengine.evaluator import BaseMetric
 from mmengine.logging import print_log
 
-from t2r_plugin.datasets.prompt_tags import TAGS, infer_prompt_tags, validate_tags
-from t2r_plugin.datasets.safe_load import check_file_id, check_sample_idx, load_info_file
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.evaluation.annotations import (
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.evaluation.functional.annotations import (
     annotation_from_instances,
     annotation_lines,
     predictions_to_annotation,
     round_trip,
     write_annotation,
 )
-from t2r_plugin.evaluation.label_dirs import (
+from t2r_plugin.evaluation.functional.label_dirs import (
     check_label_output_dirs,
     ground_truth_dirs,
     prepare_output_dir,
     write_label_folder,
 )
-from t2r_plugin.evaluation.vod_eval import (
+from t2r_plugin.evaluation.functional.vod_eval import (
     ALL_METRICS,
-    DEPTH_BINS,
-    DRIVING_CORRIDOR,
-    ENTIRE_AREA,
-    EVAL_CLASSES,
-    EvalArea,
     VoDEvaluator,
-    depth_bin_area,
     format_table,
 )
-from t2r_plugin.evaluation.vod_eval import METRICS as VOD_METRICS
+from t2r_plugin.evaluation.functional.vod_eval import METRICS as VOD_METRICS
+from t2r_plugin.evaluation.metrics.base import InfoFileMetric, sample_field
 from t2r_plugin.io.outputs import replace_dir
+from t2r_plugin.io.safe_load import check_file_id
 
-BREAKDOWNS = ('prompt_type', 'depth')
 LABEL_FILE_NAMES = ('auto', 'frame_id', 'prompt_id', 'sample_idx')
 
 
@@ -75,22 +63,13 @@ def python_numbers(figures: Dict[str, object]) -> Dict[str, float]:
     return out
 
 
-def _get(obj, key: str):
-    """Field of a data sample given as a dict (mmengine's evaluator) or a data element."""
-    if isinstance(obj, dict):
-        return obj[key]
-    if hasattr(obj, key):
-        return getattr(obj, key)
-    return obj.metainfo[key]
-
-
-class BaseVoDMetric(BaseMetric):
+class BaseVoDMetric(InfoFileMetric):
     """The VoD protocol on the samples of an info file: what every VoD-style metric shares.
 
     Reads the split's info file, converts each sample's predictions to a KITTI camera
     annotation with the sample's calibration, round-trips ground truth and predictions through
     the label-line format, optionally writes both as label files, and evaluates them with
-    :class:`~t2r_plugin.evaluation.vod_eval.VoDEvaluator` (EAA and DCA). Subclasses add
+    :class:`~t2r_plugin.evaluation.functional.vod_eval.VoDEvaluator` (EAA and DCA). Subclasses add
     figures through :meth:`_add_figures` and may require a ``metainfo.dataset``
     (:attr:`DATASET`).
 
@@ -117,9 +96,6 @@ class BaseVoDMetric(BaseMetric):
         backend_args: File backend arguments for loading ``ann_file``.
     """
 
-    #: ``metainfo.dataset`` the info file must declare (None: any).
-    DATASET: Optional[str] = None
-
     def __init__(
         self,
         ann_file: Optional[str] = None,
@@ -133,7 +109,9 @@ class BaseVoDMetric(BaseMetric):
         prefix: Optional[str] = None,
         backend_args: Optional[dict] = None,
     ) -> None:
-        super().__init__(collect_device=collect_device, prefix=prefix)
+        super().__init__(
+            ann_file, collect_device=collect_device, prefix=prefix, backend_args=backend_args
+        )
         if format_only and not submission_dir:
             raise ValueError(f'{type(self).__name__}: format_only=True needs submission_dir')
         self.format_only = bool(format_only)
@@ -145,83 +123,23 @@ class BaseVoDMetric(BaseMetric):
         bad = [m for m in metrics if m not in ALL_METRICS]
         if bad or not metrics:
             raise ValueError(f'metrics must be a non-empty subset of {ALL_METRICS}, got {metrics}')
-        self._ann_file = ann_file
         self.pred_label_dir = pred_label_dir
         self.gt_label_dir = gt_label_dir
         self.label_file_names = label_file_names
         self.metrics = tuple(metrics)
-        self.backend_args = backend_args
-        self._infos: Optional[Dict[int, dict]] = None
-        self._ann_classes: Optional[List[str]] = None
 
     # ------------------------------------------------------------------ info file
-    @property
-    def ann_file(self) -> str:
-        """The info file evaluated: the one given, else the evaluated dataset's.
-
-        Raises:
-            Talk2RadarDataError: Neither is known.
-        """
-        evaluated = (self.dataset_meta or {}).get('ann_file')
-        if self._ann_file is not None:
-            if evaluated and osp.realpath(evaluated) != osp.realpath(self._ann_file):
-                # e.g. a path derived from another data_root: the figures would be wrong
-                raise Talk2RadarDataError(
-                    f'{type(self).__name__}: ann_file {self._ann_file} is not the info file '
-                    f"of the dataset evaluated ({evaluated}); leave the evaluator's ann_file "
-                    f"unset to evaluate the dataset's"
-                )
-            return self._ann_file
-        ann_file = evaluated
-        if not ann_file:
-            raise Talk2RadarDataError(
-                f"{type(self).__name__}: no ann_file: set the evaluator's ann_file, or "
-                f'evaluate a dataset that names its info file in its metainfo '
-                f'(Talk2RadarDataset does)'
-            )
-        return ann_file
-
-    @property
-    def infos(self) -> Dict[int, dict]:
-        """``sample_idx -> info`` of ``ann_file`` (loaded on first use)."""
-        if self._infos is None:
-            self._load_infos()
-        return self._infos
-
-    def _load_infos(self) -> None:
-        if not osp.isfile(self.ann_file) and self.backend_args is None:
-            raise Talk2RadarDataError(f'{self.ann_file}: info file does not exist')
-        data = load_info_file(self.ann_file, self.backend_args)  # allowlist: runs no code
-        if not isinstance(data, dict) or not isinstance(data.get('data_list'), list):
-            raise Talk2RadarDataError(
-                f'{self.ann_file}: not a Talk2Radar info file (needs a dict with metainfo and '
-                f'data_list, see docs/info_format.md)'
-            )
-        dataset = (data.get('metainfo') or {}).get('dataset')
-        if self.DATASET is not None and dataset != self.DATASET:
-            raise Talk2RadarDataError(
-                f'{self.ann_file}: metainfo.dataset is {dataset!r}, but '
-                f'{type(self).__name__} evaluates {self.DATASET!r} info files'
-            )
+    def _check_info_file(self, data: dict) -> None:
+        """Refuse a split without labels (unless ``format_only``); check the output folders."""
         if (data.get('metainfo') or {}).get('has_labels') is False and not self.format_only:
             # Every figure would be 0 (no ground truth): a wrong number, not a result.
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: this split has no labels (VoD test labels are not public), so '
                 f'there is nothing to evaluate; evaluate the val split (its info file as '
                 f'test_dataloader.dataset.ann_file) or write predictions for submission with '
                 f'format_only=True and submission_dir=DIR'
             )
-        infos = {}
-        for k, info in enumerate(data['data_list']):
-            if not isinstance(info, dict) or 'sample_idx' not in info:
-                raise Talk2RadarDataError(f'{self.ann_file}: data_list[{k}] has no sample_idx')
-            idx = check_sample_idx(info['sample_idx'], f'{self.ann_file}: data_list[{k}]')
-            if idx in infos:
-                raise Talk2RadarDataError(f'{self.ann_file}: sample_idx {idx} occurs twice')
-            infos[idx] = info
         self._check_output_dirs(data)
-        self._infos = infos
-        self._ann_classes = list(data.get('metainfo', {}).get('classes', []) or [])
 
     def _output_dirs(self) -> List[Tuple[str, str]]:
         """``(argument, folder)`` of every folder this metric writes label files into."""
@@ -246,22 +164,12 @@ class BaseVoDMetric(BaseMetric):
         meta = self.dataset_meta or {}
         classes = list(meta.get('classes', []) or [])
         if not classes:
-            self.infos  # noqa: B018  (loads the metainfo)
-            classes = self._ann_classes or []
+            classes = list(self.metainfo.get('classes', []) or [])
         if not classes:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: no class names (neither dataset_meta nor metainfo.classes)'
             )
         return classes
-
-    def _info(self, sample_idx: int) -> dict:
-        try:
-            return self.infos[int(sample_idx)]
-        except KeyError:
-            raise Talk2RadarDataError(
-                f'{self.ann_file}: predictions for sample_idx {sample_idx}, which the info '
-                f'file does not contain'
-            ) from None
 
     def _camera(self, info: dict) -> Tuple[np.ndarray, np.ndarray, Tuple[int, int]]:
         """lidar2cam (4, 4), cam2img (4, 4) and (height, width) of the sample's CAM2."""
@@ -272,11 +180,11 @@ class BaseVoDMetric(BaseMetric):
             cam2img = np.asarray(cam['cam2img'], dtype=np.float64)
             size = (int(cam['height']), int(cam['width']))
         except (KeyError, TypeError, ValueError) as err:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: images.CAM2 needs lidar2cam, cam2img, height and width ({err!r})'
             ) from None
         if lidar2cam.shape != (4, 4) or cam2img.shape not in ((4, 4), (3, 4)):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{source}: lidar2cam has shape {lidar2cam.shape} (expected 4x4), cam2img '
                 f'{cam2img.shape} (expected 4x4 or 3x4)'
             )
@@ -293,14 +201,14 @@ class BaseVoDMetric(BaseMetric):
         """
         classes = self._class_names()
         for sample in data_samples:
-            sample_idx = int(_get(sample, 'sample_idx'))
+            sample_idx = int(sample_field(sample, 'sample_idx'))
             info = self._info(sample_idx)
-            pred = _get(sample, 'pred_instances_3d')
+            pred = sample_field(sample, 'pred_instances_3d')
             lidar2cam, cam2img, size = self._camera(info)
             anno = predictions_to_annotation(
-                _get(pred, 'bboxes_3d'),
-                _get(pred, 'scores_3d'),
-                _get(pred, 'labels_3d'),
+                sample_field(pred, 'bboxes_3d'),
+                sample_field(pred, 'scores_3d'),
+                sample_field(pred, 'labels_3d'),
                 classes,
                 lidar2cam,
                 cam2img,
@@ -313,12 +221,12 @@ class BaseVoDMetric(BaseMetric):
         """``sample_idx -> processed result``.
 
         Raises:
-            Talk2RadarDataError: A sample was predicted twice.
+            InvalidInputError: A sample was predicted twice.
         """
         by_idx: Dict[int, dict] = {}
         for res in results:
             if res['sample_idx'] in by_idx:
-                raise Talk2RadarDataError(
+                raise InvalidInputError(
                     f'{self.ann_file}: sample_idx {res["sample_idx"]} was predicted twice'
                 )
             by_idx[res['sample_idx']] = res
@@ -392,7 +300,7 @@ class BaseVoDMetric(BaseMetric):
                 where = f'{self.ann_file} (sample_idx {info.get("sample_idx")})'
                 check_file_id(info.get(mode), mode, where)
         if any(info.get(mode) is None for info in infos) or len(set(names)) != len(names):
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: cannot name label files by {mode!r}: missing or repeated '
                 f'values; use label_file_names="sample_idx"'
             )
@@ -429,11 +337,11 @@ class BaseVoDMetric(BaseMetric):
         that fails midway leaves an earlier submission as it was.
 
         Raises:
-            Talk2RadarDataError: No predictions, or a sample predicted twice.
+            InvalidInputError: No predictions, or a sample predicted twice.
         """
         by_idx = self._predictions_by_sample(results)
         if not by_idx:
-            raise Talk2RadarDataError(
+            raise InvalidInputError(
                 f'{self.ann_file}: no predictions were processed, nothing to write to '
                 f'{self.submission_dir}'
             )
@@ -451,149 +359,3 @@ class BaseVoDMetric(BaseMetric):
             logger='current',
         )
         return {'num_samples': len(order)}
-
-
-@METRICS.register_module()
-class Talk2RadarMetric(BaseVoDMetric):
-    """VoD-exact 3D/BEV AP and AOS for both VoD areas, per prompt type and per depth bin.
-
-    Args:
-        ann_file: The split's info file (docs/info_format.md) whose ground truth, calibration
-            and prompt tags are used; None: the evaluated dataset's (see ``BaseVoDMetric``).
-        pred_label_dir: If set, write each sample's predictions there as a KITTI label file
-            with the score column (e.g. for submission or for the official devkit).
-        gt_label_dir: If set, write each sample's ground truth there (15 columns), so that
-            ``t2r eval`` or the devkit can be run on the same frames, also with several
-            prompts per frame.
-        label_file_names: How written files are named: ``frame_id``, ``prompt_id``,
-            ``sample_idx``, or ``auto`` (frame id when every evaluated frame has one prompt,
-            else prompt id).
-        breakdowns: Any of ``prompt_type`` (samples whose prompt has the tag motion / depth /
-            velocity; the info's ``prompt_tags``, else the keyword rule of
-            :func:`t2r_plugin.datasets.prompt_tags.infer_prompt_tags`) and ``depth`` (boxes
-            whose camera depth lies in each of ``depth_bins``).
-        breakdown_area: ``EAA`` or ``DCA``: the area the breakdowns are computed in.
-        depth_bins: ``(z_min, z_max)`` pairs in metres, ``z_max=None`` for an open bin.
-        metrics: Any of ``3d``, ``bev``, ``2d`` (image-box AP), ``aos``.
-        format_only: Compute nothing: write each sample's predictions as a KITTI label file
-            (16 columns, named by ``label_file_names``) into ``submission_dir``, e.g. for the
-            test split, whose labels are not public (its infos need no instances). The folder
-            is replaced as a whole once every file is written.
-        submission_dir: Folder of the ``format_only`` label files (required with it).
-        collect_device: See :class:`mmengine.evaluator.BaseMetric`.
-        prefix: Key prefix, default ``Talk2Radar``.
-        backend_args: File backend arguments for loading ``ann_file``.
-    """
-
-    default_prefix = 'Talk2Radar'
-    #: VoD detection infos (one prompt-less sample per frame) belong to ``VoDMetric``.
-    DATASET = 'Talk2Radar'
-
-    def __init__(
-        self,
-        ann_file: Optional[str] = None,
-        pred_label_dir: Optional[str] = None,
-        gt_label_dir: Optional[str] = None,
-        label_file_names: str = 'auto',
-        breakdowns: Sequence[str] = BREAKDOWNS,
-        breakdown_area: str = 'EAA',
-        depth_bins: Sequence[Tuple[float, Optional[float]]] = DEPTH_BINS,
-        metrics: Sequence[str] = VOD_METRICS,
-        format_only: bool = False,
-        submission_dir: Optional[str] = None,
-        collect_device: str = 'cpu',
-        prefix: Optional[str] = None,
-        backend_args: Optional[dict] = None,
-    ) -> None:
-        super().__init__(
-            ann_file,
-            pred_label_dir=pred_label_dir,
-            gt_label_dir=gt_label_dir,
-            label_file_names=label_file_names,
-            metrics=metrics,
-            format_only=format_only,
-            submission_dir=submission_dir,
-            collect_device=collect_device,
-            prefix=prefix,
-            backend_args=backend_args,
-        )
-        bad = [b for b in breakdowns if b not in BREAKDOWNS]
-        if bad:
-            raise ValueError(f'unknown breakdowns {bad}; choose from {BREAKDOWNS}')
-        areas = {a.key: a for a in (ENTIRE_AREA, DRIVING_CORRIDOR)}
-        if breakdown_area not in areas:
-            raise ValueError(f'breakdown_area must be EAA or DCA, got {breakdown_area!r}')
-        self.breakdowns = tuple(breakdowns)
-        self.breakdown_area = areas[breakdown_area]
-        self.depth_bins = tuple(
-            (float(lo), None if hi is None else float(hi)) for lo, hi in depth_bins
-        )
-
-    def _tags(self, info: dict) -> List[str]:
-        tags = info.get('prompt_tags')
-        if tags is None:
-            return infer_prompt_tags(str(info.get('prompt', '')))
-        return validate_tags(tags, f'{self.ann_file} (sample_idx {info["sample_idx"]})')
-
-    def _add_figures(
-        self,
-        evaluator: VoDEvaluator,
-        infos: Sequence[dict],
-        metrics: Dict[str, float],
-        table: List[str],
-    ) -> None:
-        """The breakdowns by prompt type and by depth bin (3D AP, in ``breakdown_area``)."""
-        base = self.breakdown_area
-        if 'prompt_type' in self.breakdowns:
-            tags = [set(self._tags(info)) for info in infos]
-            for tag in TAGS:
-                mask = np.array([tag in t for t in tags], dtype=bool)
-                area = dataclasses.replace(
-                    base, key=f'{base.key}/prompt_{tag}', title=f'{base.title}, {tag} prompts'
-                )
-                metrics[f'{area.key}/num_samples'] = int(mask.sum())
-                if mask.any():
-                    metrics.update(self._breakdown(evaluator, area, mask))
-            table.append(
-                self._breakdown_table(
-                    [f'{base.key}/prompt_{t}' for t in TAGS], metrics, 'prompt type'
-                )
-            )
-        if 'depth' in self.breakdowns:
-            keys = []
-            for lo, hi in self.depth_bins:
-                rng = depth_bin_area(lo, hi)
-                area = dataclasses.replace(
-                    rng, key=f'{base.key}/{rng.key}', within=() if not base.restricted else (base,)
-                )
-                keys.append(area.key)
-                metrics.update(self._breakdown(evaluator, area, None))
-            table.append(self._breakdown_table(keys, metrics, 'depth (camera z)'))
-
-    @staticmethod
-    def _breakdown(
-        evaluator: VoDEvaluator, area: EvalArea, frames: Optional[np.ndarray]
-    ) -> Dict[str, float]:
-        """3D AP per class and mean in one breakdown group."""
-        return evaluator.evaluate(areas=[area], metrics=('3d',), frames=frames)
-
-    @staticmethod
-    def _breakdown_table(keys: Sequence[str], metrics: Dict[str, float], what: str) -> str:
-        header = ''.join(f'{c:>12}' for c in EVAL_CLASSES + ('mean',))
-        lines = [f'3D AP (R11) by {what}:', f'{"":<28}' + header]
-        for key in keys:
-            if f'{key}/mAP_3d_R11' not in metrics:
-                lines.append(f'{key:<28}' + f'{"(no samples)":>12}')
-                continue
-            # A class without ground truth in the group scores 0 (devkit convention); the
-            # table shows '-' so that it does not read as a failed detection.
-            has_gt = [metrics.get(f'{key}/{c}_num_gt', 1) > 0 for c in EVAL_CLASSES]
-            vals = [
-                metrics[f'{key}/{c}_3d_R11'] if ok else None for c, ok in zip(EVAL_CLASSES, has_gt)
-            ]
-            vals.append(metrics[f'{key}/mAP_3d_R11'] if any(has_gt) else None)
-            lines.append(
-                f'{key:<28}'
-                + ''.join('{:>12}'.format('-') if v is None else f'{v:>12.2f}' for v in vals)
-            )
-        return '\n'.join(lines)

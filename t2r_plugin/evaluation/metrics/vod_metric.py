@@ -4,9 +4,9 @@ Each evaluated sample is one VoD frame holding every ``label_2`` object (the inf
 ``t2r create-data --no-prompts``), so the figures are those of the VoD devkit
 (``vod.evaluation.Evaluation``) on the frames' label files: the VoD classes, the neighbour
 and ``DontCare`` rules and the 40 px / occlusion filters all apply to the objects that the
-info keeps with label -1 (:mod:`t2r_plugin.evaluation.vod_eval`). What it shares with
+info keeps with label -1 (:mod:`t2r_plugin.evaluation.functional.vod_eval`). What it shares with
 ``Talk2RadarMetric`` (info file, predictions to KITTI camera labels, label files, evaluator) is
-:class:`~t2r_plugin.evaluation.metric.BaseVoDMetric`.
+:class:`~t2r_plugin.evaluation.metrics.BaseVoDMetric`.
 
 mmdet3d's own KITTI metric gives near-zero radar figures on VoD (other IoU thresholds, KITTI's
 difficulty levels, no driving corridor); this metric is the one to use for VoD.
@@ -18,8 +18,8 @@ from typing import Optional, Sequence
 
 from mmdet3d.registry import METRICS
 
-from t2r_plugin.evaluation.metric import BaseVoDMetric
-from t2r_plugin.evaluation.vod_eval import ALL_METRICS
+from t2r_plugin.evaluation.functional.vod_eval import ALL_METRICS
+from t2r_plugin.evaluation.metrics import BaseVoDMetric
 
 
 @METRICS.register_module()

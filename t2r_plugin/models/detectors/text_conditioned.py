@@ -19,7 +19,7 @@ paper's Radar5 settings::
          head           box regression on the 160 x 160 grid (0.32 m cells) -> 7-d boxes
 
 Files (under ``t2r_plugin/models/``): ``text_encoders.py`` (prompt encoders),
-``fusion/ggf.py`` and ``fusion/graph.py`` (GGF, Max-Relative aggregation),
+``text_fusion/ggf.py`` and ``text_fusion/graph.py`` (GGF, Max-Relative aggregation),
 ``necks/deformable_fpn.py`` on ``necks/upsample_concat.py`` with the operators of
 ``layers/dcnv3.py``, ``heads/center_head.py`` with ``layers/deform_conv.py`` (``DCNAuto``:
 the head's deformable convs, mmcv's kernel on CUDA and PyTorch sampling on the CPU), and this
