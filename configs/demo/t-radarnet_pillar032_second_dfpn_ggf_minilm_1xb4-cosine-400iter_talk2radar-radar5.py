@@ -32,7 +32,11 @@ model = dict(
     test_cfg=dict(pts=dict(voxel_size=voxel_size[:2])),
 )
 
-train_dataloader = dict(batch_size=4, num_workers=0, persistent_workers=False)
+# With the dataset base's extra prompt-aware rotation / scaling after the flip (`rot_scale`).
+train_pipeline = _base_.train_pipeline_rot_scale
+train_dataloader = dict(
+    batch_size=4, num_workers=0, persistent_workers=False, dataset=dict(pipeline=train_pipeline)
+)
 val_dataloader = dict(num_workers=0, persistent_workers=False)
 test_dataloader = dict(num_workers=0, persistent_workers=False)
 

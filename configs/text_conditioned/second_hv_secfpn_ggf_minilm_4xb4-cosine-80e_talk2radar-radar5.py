@@ -6,3 +6,8 @@ _base_ = [
     '../_base_/schedules/adamw-cosine-80e.py',
     '../_base_/default_runtime.py',
 ]
+
+# Trains with the dataset base's extra prompt-aware rotation / scaling after the flip
+# (`rot_scale`; the paper's configs flip only).
+train_pipeline = _base_.train_pipeline_rot_scale
+train_dataloader = dict(dataset=dict(pipeline=train_pipeline))

@@ -7,11 +7,10 @@
 # Data: `t2r create-data --dataset talk2car --nuscenes-root data/nuscenes
 #        --commands data/talk2car/commands --out data/nuscenes` (docs/talk2car.md).
 #
-# One key points every config at the data, as in the Talk2Radar dataset base: `--cfg-options
-# data_root=DIR` (the nuScenes root holding the info files); `Talk2RadarRunner` gives it to
-# every loader's dataset, and the evaluators score the info file of the dataset they are given.
-custom_imports = dict(imports=['t2r_plugin'], allow_failed_imports=False)
-runner_type = 'Talk2RadarRunner'
+# The plugin, the runner, the loaders' settings, `data_root` (one key points every config at
+# the data: `--cfg-options data_root=DIR`, the nuScenes root holding the info files) and the
+# visualizer: `common.py`.
+_base_ = ['./common.py']
 
 dataset_type = 'Talk2CarDataset'
 data_root = 'data/nuscenes/'
@@ -47,8 +46,6 @@ post_center_range = [
     point_cloud_range[4] + 10,
     10,
 ]
-input_modality = dict(use_lidar=True, use_camera=False)
-backend_args = None
 # 7-d boxes (x, y, z, l, w, h, yaw) as T-RadarNet's head predicts them; True appends the
 # referent's (vx, vy) for nuScenes heads with a velocity branch (code_size 9).
 with_velocity = False
@@ -86,7 +83,7 @@ load_points = [
         coord_type='LIDAR',
         load_dim=5,
         use_dim=5,
-        backend_args=backend_args,
+        backend_args=_base_.backend_args,
     ),
     dict(
         type='LoadPointsFromMultiSweeps',
@@ -94,7 +91,7 @@ load_points = [
         use_dim=[0, 1, 2, 3, 4],
         pad_empty_sweeps=True,
         remove_close=True,
-        backend_args=backend_args,
+        backend_args=_base_.backend_args,
     ),
 ]
 train_pipeline = [
@@ -124,42 +121,24 @@ test_pipeline = [
 eval_pipeline = test_pipeline
 
 train_dataloader = dict(
-    batch_size=4,
-    num_workers=2,
-    persistent_workers=True,
-    sampler=dict(type='DefaultSampler', shuffle=True),
     dataset=dict(
         type=dataset_type,
         ann_file=info_prefix + 'talk2car_infos_train.pkl',
         data_prefix=data_prefix,
         pipeline=train_pipeline,
-        modality=input_modality,
         metainfo=metainfo,
-        filter_empty_gt=True,  # commands whose referent is of no configured class
-        test_mode=False,
         with_velocity=with_velocity,
-        box_type_3d='LiDAR',
-        backend_args=backend_args,
-    ),
+    )
 )
 val_dataloader = dict(
-    batch_size=1,
-    num_workers=1,
-    persistent_workers=True,
-    drop_last=False,
-    sampler=dict(type='DefaultSampler', shuffle=False),
     dataset=dict(
         type=dataset_type,
         ann_file=info_prefix + 'talk2car_infos_val.pkl',
         data_prefix=data_prefix,
         pipeline=test_pipeline,
-        modality=input_modality,
         metainfo=metainfo,
-        test_mode=True,
         with_velocity=with_velocity,
-        box_type_3d='LiDAR',
-        backend_args=backend_args,
-    ),
+    )
 )
 # Talk2Car's test commands carry no referred object, so nothing can score them: `mim test`
 # evaluates the validation split, as validation does.
@@ -170,11 +149,4 @@ test_evaluator = val_evaluator
 
 # BEV pictures of the commands (`mim test ... --show-dir DIR --task lidar_det`), coloured by
 # height, over the region above.
-vis_backends = [dict(type='LocalVisBackend')]
-visualizer = dict(
-    type='Talk2RadarVisualizer',
-    vis_backends=vis_backends,
-    name='visualizer',
-    point_cloud_range=point_cloud_range,
-    colour_dim=None,
-)
+visualizer = dict(point_cloud_range=point_cloud_range, colour_dim=None)

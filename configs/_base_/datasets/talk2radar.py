@@ -9,16 +9,9 @@
 # Data: `t2r create-data --root data/talk2radar --sensor radar_5frames
 #        --out data/talk2radar/radar_5frames` (or `t2r synth` first for synthetic data).
 #
-# One key points every config at the data: `--cfg-options data_root=DIR` (or `data_root = ...`
-# in a config that inherits this one), for training, validation and testing alike. Nothing
-# below is derived from `data_root` (a value derived in a base would not follow a change made
-# later): the loaders' datasets name their info files relative to it and set no `data_root`
-# of their own, and `Talk2RadarRunner` (`runner_type`, honoured by `mim train` / `mim test`,
-# mmdet3d's tools and `RUNNERS.build`) gives them the top-level `data_root` when the run
-# starts. A `data_root` set on one loader's dataset still wins. The evaluators set no
-# `ann_file`: `Talk2RadarMetric` evaluates the info file of the dataset it is given.
-custom_imports = dict(imports=['t2r_plugin'], allow_failed_imports=False)
-runner_type = 'Talk2RadarRunner'
+# The plugin, the runner, the loaders' settings, `data_root` (one key points every config at
+# the data: `--cfg-options data_root=DIR`) and the visualizer: `common.py`.
+_base_ = ['./common.py']
 
 dataset_type = 'Talk2RadarDataset'
 data_root = 'data/talk2radar/'
@@ -39,8 +32,6 @@ post_center_range = [
     point_cloud_range[4] + 10,
     10,
 ]
-input_modality = dict(use_lidar=True, use_camera=False)
-backend_args = None
 
 # The radar file columns are x, y, z, RCS, v_r, v_r_compensated, time; keep any subset that
 # starts with x, y, z (the model bases read the count as `num_point_features`).
@@ -75,27 +66,36 @@ meta_keys = (
 
 # The first transform of both pipelines: another sensor replaces it (and only it).
 load_points = dict(
-    type='LoadTalk2RadarPoints', use_features=point_features, backend_args=backend_args
+    type='LoadTalk2RadarPoints', use_features=point_features, backend_args=_base_.backend_args
 )
+# The paper's augmentation, as the authors train: the horizontal flip only (here prompt-aware).
 train_pipeline = [
     load_points,
     dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True),
     # Swaps left/right words with the flip (skips prompts it cannot rewrite).
     dict(type='PromptAwareRandomFlip3D', flip_ratio_bev_horizontal=0.5),
-    # Freezes the rotations / scalings / translations that the prompt's position, depth or
-    # speed words forbid; rewrites metre numbers when it scales a depth prompt.
-    dict(
-        type='PromptAwareGlobalRotScaleTrans',
-        rot_range=[-0.78539816, 0.78539816],
-        scale_ratio_range=[0.95, 1.05],
-        translation_std=[0, 0, 0],
-    ),
     dict(type='PointsRangeFilter', point_cloud_range=point_cloud_range),
     dict(type='ObjectRangeFilter', point_cloud_range=point_cloud_range),
     dict(type='PointShuffle'),
     dict(
         type='Pack3DDetInputs', keys=['points', 'gt_bboxes_3d', 'gt_labels_3d'], meta_keys=meta_keys
     ),
+]
+# An extra augmentation that configs add by name (not the paper's): the prompt-aware global
+# rotation (+-45 deg) and scaling (0.95-1.05), right after the flip. It freezes the rotations /
+# scalings / translations that the prompt's position, depth or speed words forbid and rewrites
+# metre numbers when it scales a depth prompt. A config trains with it by
+# `train_dataloader = dict(dataset=dict(pipeline=_base_.train_pipeline_rot_scale))`.
+rot_scale = dict(
+    type='PromptAwareGlobalRotScaleTrans',
+    rot_range=[-0.78539816, 0.78539816],
+    scale_ratio_range=[0.95, 1.05],
+    translation_std=[0, 0, 0],
+)
+train_pipeline_rot_scale = [
+    step
+    for t in train_pipeline
+    for step in ([t, rot_scale] if t['type'] == 'PromptAwareRandomFlip3D' else [t])
 ]
 test_pipeline = [
     load_points,
@@ -105,41 +105,23 @@ test_pipeline = [
 eval_pipeline = test_pipeline
 
 train_dataloader = dict(
-    batch_size=4,
-    num_workers=2,
-    persistent_workers=True,
-    sampler=dict(type='DefaultSampler', shuffle=True),
     dataset=dict(
         type=dataset_type,
         ann_file=info_prefix + 'talk2radar_infos_train.pkl',
         pipeline=train_pipeline,
-        modality=input_modality,
         metainfo=metainfo,
-        filter_empty_gt=True,  # prompts without a Pedestrian/Cyclist/Car referent
-        test_mode=False,
-        box_type_3d='LiDAR',
-        backend_args=backend_args,
-    ),
+    )
 )
 val_dataloader = dict(
-    batch_size=1,
-    num_workers=1,
-    persistent_workers=True,
-    drop_last=False,
-    sampler=dict(type='DefaultSampler', shuffle=False),
     dataset=dict(
         type=dataset_type,
         ann_file=info_prefix + 'talk2radar_infos_val.pkl',
         pipeline=test_pipeline,
-        modality=input_modality,
         metainfo=metainfo,
-        test_mode=True,
-        box_type_3d='LiDAR',
-        backend_args=backend_args,
-    ),
+    )
 )
 # `mim test` evaluates the labelled val split, as the paper does (VoD's test labels are not
-# public, and an evaluation of the label-less test split is refused). Predictions for the test
+# public). Predictions for the test
 # split: `test_dataloader.dataset.ann_file=<sensor>/talk2radar_infos_test.pkl` with
 # `test_evaluator.format_only=True test_evaluator.submission_dir=DIR` (docs/evaluation.md).
 test_dataloader = val_dataloader
@@ -147,7 +129,4 @@ test_dataloader = val_dataloader
 val_evaluator = dict(type='Talk2RadarMetric')
 test_evaluator = val_evaluator
 
-# Pictures of the prompts (camera view beside the BEV; no open3d): `mim test ... --show-dir DIR
-# --task lidar_det` writes one PNG per prompt, DIR/<prompt_id>.png (docs/visualization.md).
-vis_backends = [dict(type='LocalVisBackend')]
-visualizer = dict(type='Talk2RadarVisualizer', vis_backends=vis_backends, name='visualizer')
+# Pictures (`common.py`): one PNG per prompt, DIR/<prompt_id>.png.

@@ -10,13 +10,9 @@
 # Data: `t2r create-data --root data/vod --sensor radar_5frames --out data/vod/radar_5frames
 #        --no-prompts` (or `t2r synth --no-prompts` first for synthetic data).
 #
-# One key points every config at the data, as in the Talk2Radar dataset base:
-# `--cfg-options data_root=DIR`. The loaders' datasets name their info files relative to it
-# and set no `data_root` of their own (`Talk2RadarRunner` gives them the top-level one), and
-# the evaluators set no `ann_file` (`VoDMetric` evaluates the info file of the dataset it is
-# given).
-custom_imports = dict(imports=['t2r_plugin'], allow_failed_imports=False)
-runner_type = 'Talk2RadarRunner'
+# The plugin, the runner, the loaders' settings, `data_root` (one key points every config at
+# the data: `--cfg-options data_root=DIR`) and the visualizer: `common.py`.
+_base_ = ['./common.py']
 
 dataset_type = 'VoDDataset'
 data_root = 'data/vod/'
@@ -37,8 +33,6 @@ post_center_range = [
     point_cloud_range[4] + 10,
     10,
 ]
-input_modality = dict(use_lidar=True, use_camera=False)
-backend_args = None
 
 # The radar file columns: x, y, z, RCS, v_r, v_r_compensated, time (all 7, as in the VoD
 # baseline; the model bases read the count as `num_point_features`).
@@ -69,7 +63,7 @@ meta_keys = (
 
 # The first transform of both pipelines: another sensor replaces it (and only it).
 load_points = dict(
-    type='LoadTalk2RadarPoints', use_features=point_features, backend_args=backend_args
+    type='LoadTalk2RadarPoints', use_features=point_features, backend_args=_base_.backend_args
 )
 # The camera field of view, with each frame's calibration (OpenPCDet's FOV_POINTS_ONLY): VoD
 # annotates only what the camera sees. It must come before the augmentations.
@@ -102,38 +96,20 @@ test_pipeline = [
 eval_pipeline = test_pipeline
 
 train_dataloader = dict(
-    batch_size=4,
-    num_workers=2,
-    persistent_workers=True,
-    sampler=dict(type='DefaultSampler', shuffle=True),
     dataset=dict(
         type=dataset_type,
         ann_file=info_prefix + 'vod_infos_train.pkl',
         pipeline=train_pipeline,
-        modality=input_modality,
         metainfo=metainfo,
-        filter_empty_gt=True,  # frames without a Pedestrian/Cyclist/Car
-        test_mode=False,
-        box_type_3d='LiDAR',
-        backend_args=backend_args,
-    ),
+    )
 )
 val_dataloader = dict(
-    batch_size=1,
-    num_workers=1,
-    persistent_workers=True,
-    drop_last=False,
-    sampler=dict(type='DefaultSampler', shuffle=False),
     dataset=dict(
         type=dataset_type,
         ann_file=info_prefix + 'vod_infos_val.pkl',
         pipeline=test_pipeline,
-        modality=input_modality,
         metainfo=metainfo,
-        test_mode=True,
-        box_type_3d='LiDAR',
-        backend_args=backend_args,
-    ),
+    )
 )
 # VoD keeps the labels of its test split private: `mim test` evaluates the validation split,
 # as the official benchmark figures are reported (the test infos, without labels, serve for
@@ -143,7 +119,4 @@ test_dataloader = val_dataloader
 val_evaluator = dict(type='VoDMetric')
 test_evaluator = val_evaluator
 
-# Pictures of the frames (camera view beside the BEV; no open3d): `mim test ... --show-dir DIR
-# --task lidar_det` writes one PNG per frame (docs/visualization.md).
-vis_backends = [dict(type='LocalVisBackend')]
-visualizer = dict(type='Talk2RadarVisualizer', vis_backends=vis_backends, name='visualizer')
+# Pictures (`common.py`): one PNG per frame.

@@ -123,3 +123,8 @@ param_scheduler = [
 ]
 train_cfg = dict(max_epochs=max_epochs)
 default_hooks = dict(checkpoint=dict(interval=5, max_keep_ckpts=2))
+
+# Trains with the dataset base's extra prompt-aware rotation / scaling after the flip
+# (`rot_scale`; the paper's configs flip only).
+train_pipeline = _base_.train_pipeline_rot_scale
+train_dataloader = dict(dataset=dict(pipeline=train_pipeline))

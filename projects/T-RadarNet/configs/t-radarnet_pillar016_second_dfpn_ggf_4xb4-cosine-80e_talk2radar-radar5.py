@@ -15,12 +15,10 @@ _base_ = [
 
 model = dict(text_encoder=dict(model_name_or_path='albert/albert-base-v2'))
 
-# Augmentation as the authors train: horizontal flip only (here prompt-aware: left/right words
-# swap with the flip). The extra prompt-aware rotation / scaling of the dataset base is the
-# opt-in variant `t-radarnet_pillar016_second_dfpn_ggf_rotscale_4xb4-cosine-80e_...`.
-rot_scale = [t for t in _base_.train_pipeline if t['type'] == 'PromptAwareGlobalRotScaleTrans'][0]
-train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'PromptAwareGlobalRotScaleTrans']
-train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
+# Augmentation as the authors train, the dataset base's pipeline: horizontal flip only (here
+# prompt-aware: left/right words swap with the flip). The extra prompt-aware rotation / scaling
+# (`rot_scale` of the dataset base) is the opt-in variant
+# `t-radarnet_pillar016_second_dfpn_ggf_rotscale_4xb4-cosine-80e_...`.
 
 # Evaluation as in the paper: VoD's test labels are not public, so `mim test` evaluates the
 # labelled val split as validation does (the evaluator scores the info file of the dataset it

@@ -10,14 +10,13 @@ _base_ = [
 
 model = dict(text_encoder=dict(model_name_or_path='albert/albert-base-v2'))
 
-# Flip only, as the authors train (see the cosine config).
-train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'PromptAwareGlobalRotScaleTrans']
+# Flip only, as the authors train: the dataset base's pipeline.
 train_dataloader = dict(
     dataset=dict(
         _delete_=True,
         type='RepeatDataset',
         times=2,
-        dataset=dict(_base_.train_dataloader.dataset, pipeline=train_pipeline),
+        dataset=_base_.train_dataloader.dataset,
     )
 )
 

@@ -7,8 +7,12 @@ info_prefix = sensor + '/'
 point_features = ['x', 'y', 'z', 'reflectance']
 num_point_features = len(point_features)
 load_points = dict(_base_.load_points, use_features=point_features)
-train_pipeline = [load_points, *_base_.train_pipeline[1:]]
-test_pipeline = eval_pipeline = [load_points, *_base_.test_pipeline[1:]]
+train_pipeline = [
+    load_points if t['type'] == 'LoadTalk2RadarPoints' else t for t in _base_.train_pipeline
+]
+test_pipeline = eval_pipeline = [
+    load_points if t['type'] == 'LoadTalk2RadarPoints' else t for t in _base_.test_pipeline
+]
 train_dataloader = dict(
     dataset=dict(ann_file=info_prefix + 'talk2radar_infos_train.pkl', pipeline=train_pipeline)
 )

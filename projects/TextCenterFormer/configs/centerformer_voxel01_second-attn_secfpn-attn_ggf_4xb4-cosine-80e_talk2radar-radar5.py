@@ -149,6 +149,4 @@ model = dict(
 
 # Augmentation and evaluation as in the paper's T-RadarNet Radar5 config: horizontal flip only
 # (prompt-aware), `mim test` on the labelled val split.
-train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'PromptAwareGlobalRotScaleTrans']
-train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 test_dataloader = dict(dataset=dict(ann_file=_base_.info_prefix + 'talk2radar_infos_val.pkl'))

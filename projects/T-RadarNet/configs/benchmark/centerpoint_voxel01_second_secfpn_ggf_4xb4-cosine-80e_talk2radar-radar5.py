@@ -9,6 +9,4 @@ _base_ = [
 # ALBERT base v2 by hub id (offline: `--cfg-options model.text_encoder.model_name_or_path=DIR`
 # or `=None` for the packaged MiniLM), horizontal flip only, `mim test` on the labelled val.
 model = dict(text_encoder=dict(model_name_or_path='albert/albert-base-v2'))
-train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'PromptAwareGlobalRotScaleTrans']
-train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 test_dataloader = dict(dataset=dict(ann_file=_base_.info_prefix + 'talk2radar_infos_val.pkl'))
