@@ -3,12 +3,15 @@ Talk2Radar sets of the test session.
 
 Both sets are laid out exactly as the Talk2Radar / VoD release is (each sensor folder with
 ``ImageSets/``, ``training/`` and ``testing/`` without ``label_2``, ``image_2`` JPEGs; see
-``t2r_plugin.datasets.vod_io``):
+``t2r_plugin.io.vod_release``):
 
 * :func:`synthetic_set`: the radar_5frames folder and its info files, for most tests;
 * :func:`release_root`: all five sensor folders of the same scenes with split files in both
   places (each sensor folder and the root), no info files: the tree a user downloads, for
   tests that convert it themselves (``t2r create-data --root <root> --out <tmp>``);
+* :func:`talk2car_set`: a synthetic nuScenes root with Talk2Car command files
+  (``t2r_plugin.datasets.synthetic.talk2car``) and its info files (:func:`talk2car_infos`,
+  ``t2r create-data --dataset talk2car``, written into the root);
 * :func:`vod_set`: the View-of-Delft layout without prompts (``t2r synth --no-prompts``:
   ``label_2`` with every object) of the same scenes as ``synthetic_set``, radar_5frames and
   lidar folders, with the radar's VoD info files (``t2r create-data --no-prompts``).
@@ -41,6 +44,8 @@ RELEASE_SENSORS = ('radar_5frames', 'radar', 'radar_3_scans', 'radar_5_scans', '
 RELEASE_ROOT = dict(
     num_frames=16, seed=1, sensors=RELEASE_SENSORS, root_imagesets=True, write_infos=False
 )
+#: 3 scenes (one per split) of 3 key frames with 2 commands each: 6 commands per split.
+TALK2CAR_SET = dict(num_scenes=3, samples_per_scene=3, seed=3)
 #: The scenes of SYNTHETIC_SET (same frames and seed) without prompts, radar and LiDAR.
 VOD_SET = dict(num_frames=24, seed=0, sensors=('lidar',), prompts=False)
 
@@ -71,6 +76,35 @@ def _restore_default_scope():
         instances = scope_module.DefaultScope._instance_dict
         for name in [n for n in instances if n not in before]:
             del instances[name]
+
+
+@pytest.fixture
+def mmdet3d_scope():
+    """mmdet3d as the default scope, as a runner sets it from a config's ``default_scope``.
+
+    Nested builds (a dataset's pipeline, a model's data preprocessor) resolve their type names
+    in the default scope; ``_restore_default_scope`` drops it after the test.
+    """
+    from mmengine.registry import init_default_scope
+
+    init_default_scope('mmdet3d')
+
+
+@pytest.fixture(scope='session')
+def talk2car_set(tmp_path_factory):
+    """The session's synthetic Talk2Car set (nuScenes tables, sweeps, command files); read-only."""
+    from t2r_plugin.datasets.synthetic.talk2car import write_talk2car_set
+
+    return write_talk2car_set(tmp_path_factory.mktemp('talk2car') / 'nuscenes', **TALK2CAR_SET)
+
+
+@pytest.fixture(scope='session')
+def talk2car_infos(talk2car_set):
+    """``split -> info file`` of :func:`talk2car_set`, written into its root; read-only."""
+    from t2r_plugin.datasets.talk2car_converter import create_talk2car_infos
+
+    dataset = talk2car_set
+    return create_talk2car_infos(dataset.root, dataset.commands_dir, dataset.root, dataset.version)
 
 
 @pytest.fixture(scope='session')
@@ -122,7 +156,7 @@ def _synthetic_set_is_left_unchanged(request):
     shared = [request.getfixturevalue(n) for n in names]
     before = [s.fingerprint() for s in shared]
     yield
-    for name, data, old in zip(names, shared, before):
+    for name, data, old in zip(names, shared, before, strict=True):
         new = data.fingerprint()
         if new != old:
             changed = sorted(p for p in old.keys() | new.keys() if old.get(p) != new.get(p))

@@ -53,7 +53,7 @@ def test_inferencer_answers_prompts_with_the_demo_checkpoint(demo_out, tmp_path)
     results = inferencer(points, prompts, calib=calib)
     assert [r['prompt'] for r in results] == prompts
     singles = [inferencer(points, p)[0] for p in prompts]
-    for together, alone in zip(results, singles):
+    for together, alone in zip(results, singles, strict=True):
         assert together['scores_3d'] == pytest.approx(alone['scores_3d'], abs=1e-5)
 
     out_json, out_png = tmp_path / 'res.json', tmp_path / 'bev.png'

@@ -2,7 +2,8 @@
 ``--score-thr`` below the model's own threshold, ``--labels`` (ground truth from a KITTI label
 file and the calibration).
 
-The checkpoint is the demo T-RadarNet with initialised weights whose heatmap prior is
+The checkpoint (`low_score_checkpoint`, tests/apis/conftest.py) is the demo T-RadarNet with
+initialised weights whose heatmap prior is
 ``sigmoid(-3) = 0.047``: every score lies below the model's ``score_threshold`` of 0.1, so
 the model itself returns nothing unless the threshold reaches it.
 """
@@ -12,10 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
-from mmdet3d.registry import DATASETS, MODELS
-from mmengine.registry import init_default_scope
-from mmengine.runner import save_checkpoint
+from mmdet3d.registry import DATASETS
 from PIL import Image
 
 import t2r_plugin.registration  # noqa: F401
@@ -25,40 +23,23 @@ from t2r_plugin.apis.infer_options import (
     parse_cfg_options,
 )
 from t2r_plugin.cli import main
-from t2r_plugin.demo import DEMO_CONFIG, config_file
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
 from t2r_plugin.testing import load_config
 
 CONFIG = str(config_file(DEMO_CONFIG))
 CLASSES = ('Pedestrian', 'Cyclist', 'Car')
 
 
-@pytest.fixture(scope='module')
-def checkpoint(tmp_path_factory):
-    init_default_scope('mmdet3d')
-    cfg = load_config(CONFIG).model
-    cfg.pts_bbox_head.separate_head.init_bias = -3.0
-    torch.manual_seed(0)
-    model = MODELS.build(cfg)
-    model.init_weights()
-    path = tmp_path_factory.mktemp('ckpt') / 'low_scores.pth'
-    save_checkpoint({'state_dict': model.state_dict(), 'meta': {}}, str(path))
-    return str(path)
-
-
-@pytest.fixture(scope='module')
-def frame(synthetic_set):
-    label_dir = Path(synthetic_set.frame_dir('label_2'))
-    label = sorted(label_dir.iterdir())[0]
-    return dict(
-        id=label.stem,
-        points=str(Path(synthetic_set.frame_dir('velodyne')) / f'{label.stem}.bin'),
-        calib=str(Path(synthetic_set.frame_dir('calib')) / f'{label.stem}.txt'),
-        labels=str(label),
-    )
-
-
-def infer(checkpoint, frame, out: Path, *extra):
-    args = ['infer', CONFIG, checkpoint, '--points', frame['points'], '--prompt', 'the car']
+def infer(low_score_checkpoint, frame, out: Path, *extra):
+    args = [
+        'infer',
+        CONFIG,
+        low_score_checkpoint,
+        '--points',
+        frame['points'],
+        '--prompt',
+        'the car',
+    ]
     assert main(args + ['--json', str(out), *extra]) == 0
     return json.loads(out.read_text())[0]
 
@@ -82,30 +63,31 @@ def test_only_thresholds_above_the_request_are_lowered():
     assert model.test_cfg.pts.score_threshold == 0.02
 
 
-def test_score_thr_below_the_models_own_reaches_the_model(checkpoint, frame, tmp_path, capsys):
-    default = infer(checkpoint, frame, tmp_path / 'default.json')
+def test_score_thr_below_the_models_own_reaches_the_model(
+    low_score_checkpoint, frame, tmp_path, capsys
+):
+    default = infer(low_score_checkpoint, frame, tmp_path / 'default.json')
     assert default['scores_3d'] == []  # the model's 0.1 drops every box
-    low = infer(checkpoint, frame, tmp_path / 'low.json', '--score-thr', '0.02')
+    low = infer(low_score_checkpoint, frame, tmp_path / 'low.json', '--score-thr', '0.02')
     assert low['scores_3d'] and all(0.02 <= s < 0.1 for s in low['scores_3d'])
     assert (
         'model.test_cfg.pts.score_threshold: 0.1 -> 0.02 (--score-thr)' in capsys.readouterr().out
     )
 
 
-def test_cfg_options_reach_the_model(checkpoint, frame, tmp_path):
+def test_cfg_options_reach_the_model(low_score_checkpoint, frame, tmp_path):
     low = ['--score-thr', '0.02']
-    full = infer(checkpoint, frame, tmp_path / 'full.json', *low)
+    full = infer(low_score_checkpoint, frame, tmp_path / 'full.json', *low)
     capped = infer(
-        checkpoint, frame, tmp_path / 'capped.json', *low, '--cfg-options',
+        low_score_checkpoint, frame, tmp_path / 'capped.json', *low, '--cfg-options',
         'model.test_cfg.pts.post_max_size=1',
     )  # fmt: skip
     assert len(full['scores_3d']) > 3 >= len(capped['scores_3d']) > 0  # one per head task
-    assert main(['infer', CONFIG, checkpoint, '--points', frame['points'], '--prompt', 'a',
-                 '--cfg-options', 'oops']) == 2  # fmt: skip
+    args = ['infer', CONFIG, low_score_checkpoint, '--points', frame['points'], '--prompt', 'a']
+    assert main([*args, '--cfg-options', 'oops']) == 2
 
 
-def test_ground_truth_boxes_are_the_datasets(frame, synthetic_set):
-    init_default_scope('mmdet3d')
+def test_ground_truth_boxes_are_the_datasets(frame, synthetic_set, mmdet3d_scope):
     infos = []
     for split in ('train', 'val'):  # the frame's split (the test split has no labels)
         ann_file = synthetic_set.release_infos[split]
@@ -130,11 +112,18 @@ def test_ground_truth_boxes_are_the_datasets(frame, synthetic_set):
     assert labels == info['ann_info']['gt_labels_3d'].tolist() and left_out == 0
 
 
-def test_labels_are_drawn_as_ground_truth(checkpoint, frame, tmp_path, capsys):
+def test_labels_are_drawn_as_ground_truth(low_score_checkpoint, frame, tmp_path, capsys):
     base = ['--score-thr', '0.02', '--calib', frame['calib']]
-    infer(checkpoint, frame, tmp_path / 'a.json', *base, '--show', str(tmp_path / 'plain.png'))
     infer(
-        checkpoint, frame, tmp_path / 'b.json', *base, '--show', str(tmp_path / 'gt.png'),
+        low_score_checkpoint,
+        frame,
+        tmp_path / 'a.json',
+        *base,
+        '--show',
+        str(tmp_path / 'plain.png'),
+    )
+    infer(
+        low_score_checkpoint, frame, tmp_path / 'b.json', *base, '--show', str(tmp_path / 'gt.png'),
         '--labels', frame['labels'],
     )  # fmt: skip
     n = len(Path(frame['labels']).read_text().splitlines())
@@ -145,8 +134,16 @@ def test_labels_are_drawn_as_ground_truth(checkpoint, frame, tmp_path, capsys):
     assert 'gt_bboxes_3d' not in json.loads((tmp_path / 'b.json').read_text())[0]
 
 
-def test_labels_need_the_calibration_and_a_picture(checkpoint, frame, tmp_path, capsys):
-    args = ['infer', CONFIG, checkpoint, '--points', frame['points'], '--prompt', 'the car']
+def test_labels_need_the_calibration_and_a_picture(low_score_checkpoint, frame, tmp_path, capsys):
+    args = [
+        'infer',
+        CONFIG,
+        low_score_checkpoint,
+        '--points',
+        frame['points'],
+        '--prompt',
+        'the car',
+    ]
     assert main(args + ['--labels', frame['labels'], '--show', str(tmp_path / 'x.png')]) == 2
     assert 'need --calib' in capsys.readouterr().err
     assert main(args + ['--labels', frame['labels'], '--calib', frame['calib']]) == 2

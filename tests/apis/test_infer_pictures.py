@@ -5,39 +5,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mmengine.runner import save_checkpoint
 from PIL import Image
 
 import t2r_plugin  # noqa: F401
-from t2r_plugin.apis import Talk2RadarInferencer
 from t2r_plugin.cli import main
-from t2r_plugin.demo import DEMO_CONFIG, config_file
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
 
 CONFIG = str(config_file(DEMO_CONFIG))
 PROMPTS = ['the car on the left', 'the cyclist ahead']
-
-
-@pytest.fixture(scope='module')
-def frame(synthetic_set):
-    velodyne = Path(synthetic_set.frame_dir('velodyne'))
-    first = sorted(velodyne.iterdir())[0]
-    return dict(
-        points=str(first),
-        calib=str(Path(synthetic_set.frame_dir('calib')) / (first.stem + '.txt')),
-        image=str(Path(synthetic_set.frame_dir('image_2')) / (first.stem + '.jpg')),
-    )
-
-
-@pytest.fixture(scope='module')
-def inferencer():
-    return Talk2RadarInferencer(CONFIG)  # initialised weights: the plumbing, not the answers
-
-
-@pytest.fixture(scope='module')
-def checkpoint(inferencer, tmp_path_factory):
-    path = tmp_path_factory.mktemp('ckpt') / 'init.pth'
-    save_checkpoint({'state_dict': inferencer.model.state_dict(), 'meta': {}}, str(path))
-    return str(path)
 
 
 def test_cli_pictures_and_page(frame, checkpoint, tmp_path, capsys):

@@ -5,29 +5,12 @@ data on disk), and ``inference_detector`` on a point file, which has no way to p
 ``LoadPointsFromDict``, which refuses the plugin loader's arguments before the model runs.)"""
 
 import pytest
-import torch
 from mmdet3d.apis import inference_detector, init_model
-from mmdet3d.registry import MODELS
-from mmengine.registry import init_default_scope
-from mmengine.runner import save_checkpoint
 
 import t2r_plugin.registration  # noqa: F401
-from t2r_plugin.demo import DEMO_CONFIG, config_file
-from t2r_plugin.testing import load_config
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
 
 CONFIG = str(config_file(DEMO_CONFIG))
-
-
-@pytest.fixture(scope='module')
-def checkpoint(tmp_path_factory):
-    init_default_scope('mmdet3d')
-    torch.manual_seed(0)
-    model = MODELS.build(load_config(CONFIG).model)
-    model.init_weights()
-    path = tmp_path_factory.mktemp('ckpt') / 'demo.pth'
-    meta = dict(dataset_meta=dict(classes=('Pedestrian', 'Cyclist', 'Car')))
-    save_checkpoint(dict(state_dict=model.state_dict(), meta=meta), str(path))
-    return str(path)
 
 
 @pytest.fixture(scope='module')

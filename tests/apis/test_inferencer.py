@@ -1,7 +1,6 @@
 """Talk2RadarInferencer and `t2r infer` on real files: prompts, point files, bad input."""
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,25 +8,10 @@ import pytest
 import t2r_plugin  # noqa: F401
 from t2r_plugin.apis import Talk2RadarInferencer, normalize_prompt
 from t2r_plugin.cli import main
-from t2r_plugin.datasets.errors import Talk2RadarDataError
-from t2r_plugin.demo import DEMO_CONFIG, config_file
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
+from t2r_plugin.errors import InvalidInputError
 
 CONFIG = str(config_file(DEMO_CONFIG))
-
-
-@pytest.fixture(scope='module')
-def frame(synthetic_set):
-    velodyne = Path(synthetic_set.frame_dir('velodyne'))
-    calib = Path(synthetic_set.frame_dir('calib'))
-    first = sorted(velodyne.iterdir())[0]
-    return dict(
-        points=str(first), calib=str(calib / (first.stem + '.txt')), root=synthetic_set.root
-    )
-
-
-@pytest.fixture(scope='module')
-def inferencer():
-    return Talk2RadarInferencer(CONFIG)  # initialised weights: shapes and plumbing only
 
 
 def test_answers_each_prompt_with_boxes_in_both_frames(inferencer, frame):
@@ -47,7 +31,7 @@ def test_answers_each_prompt_with_boxes_in_both_frames(inferencer, frame):
 def test_multi_prompt_equals_single_prompt_calls(inferencer, frame):
     prompts = ['the car on the left', 'the cyclist on the right 10 to 20 m ahead']
     together = inferencer(frame['points'], prompts, score_thr=0.0)
-    for prompt, res in zip(prompts, together):
+    for prompt, res in zip(prompts, together, strict=True):
         alone = inferencer(frame['points'], prompt, score_thr=0.0)[0]
         np.testing.assert_allclose(res['bboxes_3d'], alone['bboxes_3d'], rtol=1e-4, atol=1e-4)
         np.testing.assert_allclose(res['scores_3d'], alone['scores_3d'], rtol=1e-4, atol=1e-5)
@@ -87,15 +71,15 @@ def test_non_ascii_prompts_are_normalised():
 def test_bad_points(inferencer, frame, tmp_path):
     lidar_width = tmp_path / 'lidar.bin'
     np.zeros((10, 4), np.float32).tofile(lidar_width)
-    with pytest.raises(Talk2RadarDataError, match='lidar.bin.*not a multiple of 7'):
+    with pytest.raises(InvalidInputError, match='lidar.bin.*not a multiple of 7'):
         inferencer(str(lidar_width), 'the car')
-    with pytest.raises(Talk2RadarDataError, match=r'shape \(10, 4\)'):
+    with pytest.raises(InvalidInputError, match=r'shape \(10, 4\)'):
         inferencer(np.zeros((10, 4), np.float32), 'the car')
     nan = np.ones((5, 7), np.float32)
     nan[2, 1] = np.nan
-    with pytest.raises(Talk2RadarDataError, match='NaN'):
+    with pytest.raises(InvalidInputError, match='NaN'):
         inferencer(nan, 'the car')
-    with pytest.raises(Talk2RadarDataError, match='not found'):
+    with pytest.raises(InvalidInputError, match='not found'):
         inferencer(str(tmp_path / 'missing.bin'), 'the car')
 
 

@@ -18,8 +18,8 @@ from mmengine.registry import RUNNERS
 import t2r_plugin.registration  # noqa: F401  (compat: spconv's CPU backward)
 from t2r_plugin.models import TextConditionedMixin
 from t2r_plugin.testing import single_thread
+from tests import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 FOLDER = REPO / 'configs' / 'text_conditioned'
 CONFIGS = sorted(p.name for p in FOLDER.glob('*_talk2radar-radar5.py'))
 #: config prefix -> (stock detector class, the stock model config its model side inherits)
@@ -87,7 +87,9 @@ def test_trains_and_validates_as_shipped(name, synthetic_set, tmp_path):
         assert isinstance(model, TextConditionedMixin)
         before = [p.detach().clone() for p in model.text_fusion.parameters()]
         runner.train()
-    assert all(not torch.equal(a, b) for a, b in zip(before, model.text_fusion.parameters()))
+    assert all(
+        not torch.equal(a, b) for a, b in zip(before, model.text_fusion.parameters(), strict=True)
+    )
     scalars = runner.message_hub.log_scalars
     assert 'val/Talk2Radar/EAA/mAP_3d_R11' in scalars
     assert scalars['val/Talk2Radar/num_samples'].current() == len(runner.val_dataloader.dataset)

@@ -11,10 +11,10 @@ import pytest
 from mmengine import load as mmengine_load
 from mmengine.config import Config
 
-from t2r_plugin.datasets.converter import create_info_files
+from t2r_plugin.datasets.vod_converter import create_info_files
 from t2r_plugin.testing import single_thread
+from tests import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 CONFIGS = {
     'pointpillars-radar5': 'configs/vod/pointpillars_hv_secfpn_4xb4-cosine-80e_vod-radar5.py',
     'pointpillars-lidar': 'configs/vod/pointpillars_hv_secfpn_4xb4-cosine-80e_vod-lidar.py',

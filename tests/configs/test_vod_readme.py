@@ -17,7 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.training.train_setup import REPO, subprocess_env, tail, venv_bin
+from tests import REPO
+from tests.training.train_setup import subprocess_env, tail, venv_bin
 
 pytestmark = pytest.mark.slow
 

@@ -5,9 +5,9 @@ import pytest
 import torch
 from mmdet3d.structures import LiDARPoints, points_cam2img
 
-from t2r_plugin.datasets.camera_fov import CameraFOVFilter, points_in_camera_fov
 from t2r_plugin.datasets.synthetic.scene import vod_like_calibration
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.transforms.camera_fov import CameraFOVFilter, points_in_camera_fov
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import calib_to_matrices
 
 HEIGHT, WIDTH = 1216, 1936
@@ -66,7 +66,7 @@ def test_must_run_before_augmentation_and_needs_the_calibration():
     points = LiDARPoints(torch.tensor(random_points(100)), points_dim=7)
     # RandomFlip3D leaves pcd_horizontal_flip even when it does not flip
     flipped = dict(points=points, images=images, pcd_horizontal_flip=False, lidar_path='a.bin')
-    with pytest.raises(Talk2RadarDataError, match='a.bin: CameraFOVFilter must come before'):
+    with pytest.raises(InvalidInputError, match='a.bin: CameraFOVFilter must come before'):
         CameraFOVFilter()(flipped)
-    with pytest.raises(Talk2RadarDataError, match='needs images.CAM3'):
+    with pytest.raises(InvalidInputError, match='needs images.CAM3'):
         CameraFOVFilter(cam='CAM3')(dict(points=points, images=images, lidar_path='a.bin'))

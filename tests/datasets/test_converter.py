@@ -9,7 +9,7 @@ import mmengine
 import numpy as np
 import pytest
 
-from t2r_plugin.datasets.converter import convert_split, create_info_files, read_manifest
+from t2r_plugin.datasets.vod_converter import convert_split, create_info_files, read_manifest
 from t2r_plugin.io.kitti import read_calib, read_label_file
 
 SENSOR = 'radar_5frames'
@@ -104,7 +104,7 @@ def test_bbox_3d_is_kitti_reordered(synthetic_set):
     labels = read_label_file(
         osp.join(synthetic_set.root, SENSOR, 'training', 'label_2', info['frame_id'] + '.txt')
     )
-    for obj, inst in zip(labels, info['instances']):
+    for obj, inst in zip(labels, info['instances'], strict=True):
         height, width, length = obj.dimensions
         assert inst['bbox_3d'] == pytest.approx(
             [*obj.location, length, height, width, obj.rotation_y]

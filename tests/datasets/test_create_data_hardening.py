@@ -8,8 +8,8 @@ import os.path as osp
 import pytest
 
 from t2r_plugin.cli import main
-from t2r_plugin.datasets.converter import read_manifest
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.vod_converter import read_manifest
+from t2r_plugin.errors import InvalidInputError
 
 SENSOR = 'radar_5frames'
 SPLITS = ('train', 'val', 'test')
@@ -285,7 +285,7 @@ def test_prompt_file_byte_order_marks_are_stripped_and_nul_refused(
 def test_manifest_prompts_refused(tmp_path, prompt, problem):
     manifest = tmp_path / 'm.jsonl'
     manifest.write_text(json.dumps(dict(frame='00001', prompt=prompt, objects=[])) + '\n')
-    with pytest.raises(Talk2RadarDataError) as err:
+    with pytest.raises(InvalidInputError) as err:
         read_manifest(str(manifest))
     assert str(err.value) == f'{manifest}:1: {problem}'
 

@@ -9,8 +9,8 @@ import re
 import numpy as np
 import pytest
 
-from t2r_plugin.datasets.converter import convert_split, create_info_files, read_manifest
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.vod_converter import convert_split, create_info_files, read_manifest
+from t2r_plugin.errors import InvalidInputError
 
 SENSOR = 'radar_5frames'
 
@@ -35,7 +35,7 @@ def _frame_in_train(root):
 
 
 def _raises(path, problem):
-    return pytest.raises(Talk2RadarDataError, match=re.escape(path) + '.*' + problem)
+    return pytest.raises(InvalidInputError, match=re.escape(path) + '.*' + problem)
 
 
 @pytest.mark.parametrize(
@@ -168,7 +168,7 @@ def test_frames_listed_but_absent_are_counted_skips(synthetic_set_copy, tmp_path
     written = _convert(synthetic_set_copy.root, tmp_path)  # logs the skip, still writes the split
     assert 'train' in written
     with pytest.raises(
-        Talk2RadarDataError, match='frame 99998 is listed in the split but has no files'
+        InvalidInputError, match='frame 99998 is listed in the split but has no files'
     ):
         _convert(synthetic_set_copy.root, tmp_path, missing_frames='error')
 
@@ -232,7 +232,7 @@ def test_missing_root_sensor_and_manifest(synthetic_set_copy, tmp_path):
         create_info_files(str(tmp_path / 'nowhere'), SENSOR, str(tmp_path / 'o'))
     with _raises(synthetic_set_copy.root, "no 'lidar' sensor folder"):
         create_info_files(synthetic_set_copy.root, 'lidar', str(tmp_path / 'o'))
-    with pytest.raises(Talk2RadarDataError, match="unknown sensor 'sonar'"):
+    with pytest.raises(InvalidInputError, match="unknown sensor 'sonar'"):
         create_info_files(synthetic_set_copy.root, 'sonar', str(tmp_path / 'o'))
     with _raises(str(tmp_path / 'none.jsonl'), 'manifest file not found'):
         create_info_files(

@@ -17,9 +17,9 @@ from mmengine.registry import init_default_scope
 from t2r_plugin.datasets.prompt_tags import prompt_constraints, rescale_lengths, swap_sides
 from t2r_plugin.datasets.synthetic import synthesize_frame
 from t2r_plugin.datasets.synthetic.scene import SCAN_PERIOD
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
+from tests import REPO
 
-REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 CONFIG = osp.join(REPO, 'configs', '_base_', 'datasets', 'talk2radar.py')
 META_KEYS = (
     'sample_idx',
@@ -215,15 +215,15 @@ def test_data_root_from_info_file(cfg, synthetic_set):
 
 
 def test_dataset_bad_info_files(cfg, synthetic_set, tmp_path):
-    with pytest.raises(Talk2RadarDataError, match='info file not found'):
+    with pytest.raises(InvalidInputError, match='info file not found'):
         _build(cfg, 'val_dataloader', synthetic_set.root, str(tmp_path / 'none.pkl'))
     foreign = str(tmp_path / 'kitti.pkl')
     mmengine.dump(dict(metainfo=dict(dataset='KITTI'), data_list=[]), foreign)
-    with pytest.raises(Talk2RadarDataError, match=r'kitti.pkl: metainfo.dataset is .KITTI'):
+    with pytest.raises(InvalidInputError, match=r'kitti.pkl: metainfo.dataset is .KITTI'):
         _build(cfg, 'val_dataloader', synthetic_set.root, foreign)
     broken = str(tmp_path / 'broken.pkl')
     mmengine.dump(dict(metainfo=dict(dataset='Talk2Radar'), data_list=[dict(frame_id='1')]), broken)
-    with pytest.raises(Talk2RadarDataError, match=r'broken.pkl: data_list\[0\] lacks'):
+    with pytest.raises(InvalidInputError, match=r'broken.pkl: data_list\[0\] lacks'):
         _build(cfg, 'val_dataloader', synthetic_set.root, broken)
 
 
@@ -242,12 +242,12 @@ def test_loader_selects_named_features(synthetic_set):
     out = _load(path, use_features=['x', 'y', 'z', 'rcs', 'v_r_compensated', 'time'])
     assert out['point_feature_names'] == ['x', 'y', 'z', 'RCS', 'v_r_compensated', 'time']
     np.testing.assert_array_equal(out['points'].tensor.numpy(), full[:, [0, 1, 2, 3, 5, 6]])
-    with pytest.raises(Talk2RadarDataError, match="feature 'doppler' not among"):
+    with pytest.raises(InvalidInputError, match="feature 'doppler' not among"):
         _load(path, use_features=['x', 'y', 'z', 'doppler'])
     with pytest.raises(ValueError, match='must start with x, y, z'):
         _load(path, use_features=['RCS', 'x', 'y', 'z'])
     with pytest.raises(
-        Talk2RadarDataError, match='info says 7 features per point but feature_names has 4'
+        InvalidInputError, match='info says 7 features per point but feature_names has 4'
     ):
         _load(path, feature_names=['x', 'y', 'z', 'i'])
 
@@ -260,18 +260,18 @@ def test_loader_validates_points(tmp_path):
     bad[1, 3] = np.nan
     bad[4, 0] = np.inf
     bad.tofile(path)
-    with pytest.raises(Talk2RadarDataError, match=r'p.bin: 2 of 5 points hold NaN or inf'):
+    with pytest.raises(InvalidInputError, match=r'p.bin: 2 of 5 points hold NaN or inf'):
         _load(path)
     out = _load(path, nonfinite='drop')  # documented fallback, counted
     assert out['num_dropped_points'] == 2 and out['points'].shape[0] == 3
     np.testing.assert_array_equal(out['points'].tensor.numpy(), good[[0, 2, 3]])
     open(path, 'wb').close()
-    with pytest.raises(Talk2RadarDataError, match=r'p.bin: empty point cloud'):
+    with pytest.raises(InvalidInputError, match=r'p.bin: empty point cloud'):
         _load(path)
     assert _load(path, allow_empty=True)['points'].shape == (0, 7)
     good[:, :4].tofile(path)  # a LiDAR-sized file where radar is expected
-    with pytest.raises(Talk2RadarDataError, match='p.bin: size 80 bytes is not a multiple of 7'):
+    with pytest.raises(InvalidInputError, match='p.bin: size 80 bytes is not a multiple of 7'):
         _load(path)
     assert _load(path, num_feats=4)['points'].shape == (5, 4)
-    with pytest.raises(Talk2RadarDataError, match=r'missing.bin: point file not found'):
+    with pytest.raises(InvalidInputError, match=r'missing.bin: point file not found'):
         _load(str(tmp_path / 'missing.bin'))

@@ -83,7 +83,7 @@ def test_flip_rewrites_sides_and_keeps_the_referents(synthetic_set):
         if prompt.query.side in ('left', 'right'):
             assert referents_of(parse_query(prompt.text), flipped) != prompt.referents
         boxes = item['data_samples'].gt_instances_3d.bboxes_3d.tensor.numpy()
-        for box, k in zip(boxes, prompt.referents):
+        for box, k in zip(boxes, prompt.referents, strict=True):
             assert box[0] == pytest.approx(flipped[k].x, abs=0.05)
             assert box[1] == pytest.approx(flipped[k].y, abs=0.05)
         pts = item['inputs']['points'].numpy()
@@ -210,7 +210,7 @@ def test_depth_prompt_is_rewritten_when_scaled(synthetic_set):
         ]
         assert referents_of(query, scaled) == prompt.referents
         boxes = item['data_samples'].gt_instances_3d.bboxes_3d.tensor.numpy()
-        for box, k in zip(boxes, prompt.referents):
+        for box, k in zip(boxes, prompt.referents, strict=True):
             assert box[0] == pytest.approx(scaled[k].x, abs=0.06)
         checked += 1
     assert checked >= 3

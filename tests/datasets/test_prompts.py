@@ -23,7 +23,7 @@ from t2r_plugin.datasets.synthetic.grammar import (
     parse_query,
     referents_of,
 )
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 
 
 @pytest.mark.parametrize(
@@ -138,9 +138,9 @@ def test_rescale_lengths_refuses_unrewritable():
 
 def test_validate_tags():
     assert validate_tags(['velocity', 'motion'], 'x') == ['motion', 'velocity']
-    with pytest.raises(Talk2RadarDataError, match='manifest.jsonl:3.*unknown prompt tags'):
+    with pytest.raises(InvalidInputError, match='manifest.jsonl:3.*unknown prompt tags'):
         validate_tags(['motion', 'colour'], 'manifest.jsonl:3')
-    with pytest.raises(Talk2RadarDataError, match='list of strings'):
+    with pytest.raises(InvalidInputError, match='list of strings'):
         validate_tags('motion', 'm')
 
 

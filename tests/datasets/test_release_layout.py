@@ -10,8 +10,8 @@ import mmengine
 import pytest
 
 from t2r_plugin.cli import main
-from t2r_plugin.datasets.converter import create_info_files
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.vod_converter import create_info_files
+from t2r_plugin.errors import InvalidInputError
 
 SPLITS = ('train', 'val', 'test')
 WIDTH = {'lidar': 4}
@@ -197,19 +197,17 @@ def test_old_layout_test_frames_under_training_are_pointed_out(release_root, tmp
 
 
 def test_unknown_root_and_sensor(release_root, tmp_path):
-    with pytest.raises(Talk2RadarDataError, match='dataset root not found'):
+    with pytest.raises(InvalidInputError, match='dataset root not found'):
         create_info_files(str(tmp_path / 'nowhere'), 'radar', str(tmp_path / 'o'))
     empty = tmp_path / 'empty'
     empty.mkdir()
-    with pytest.raises(Talk2RadarDataError, match=r"no 'radar' sensor folder \(looked for"):
+    with pytest.raises(InvalidInputError, match=r"no 'radar' sensor folder \(looked for"):
         create_info_files(str(empty), 'radar', str(tmp_path / 'o'))
     root = _one_sensor_copy(release_root, tmp_path)
-    with pytest.raises(
-        Talk2RadarDataError, match='it has the sensor folder.* radar: pass --sensor'
-    ):
+    with pytest.raises(InvalidInputError, match='it has the sensor folder.* radar: pass --sensor'):
         create_info_files(root, 'lidar', str(tmp_path / 'o'))
     unnamed = str(tmp_path / 'my_sensor')
     shutil.copytree(osp.join(root, 'radar'), unnamed)
-    with pytest.raises(Talk2RadarDataError, match="named 'my_sensor', which names no sensor"):
+    with pytest.raises(InvalidInputError, match="named 'my_sensor', which names no sensor"):
         create_info_files(unnamed, None, str(tmp_path / 'o'))
     assert create_info_files(unnamed, 'radar', str(tmp_path / 'o'))  # named explicitly: fine

@@ -11,9 +11,9 @@ import pytest
 from t2r_plugin.datasets.prompt_tags import infer_prompt_tags
 from t2r_plugin.datasets.synthetic import generate_dataset, synthesize_frame
 from t2r_plugin.datasets.synthetic.scene import CAMERA_INTRINSICS, CLASS_SPECS, SCAN_PERIOD
-from t2r_plugin.datasets.vod_io import read_points, read_prompt, read_split
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import parse_label_line, read_calib, read_label_file
+from t2r_plugin.io.vod_release import read_points, read_prompt, read_split
 
 SENSOR = 'radar_5frames'
 
@@ -97,11 +97,11 @@ def test_scan_accumulation(tmp_path, sensor, scans):
 
 
 def test_bad_arguments(tmp_path):
-    with pytest.raises(Talk2RadarDataError, match='sensors must be distinct names'):
+    with pytest.raises(InvalidInputError, match='sensors must be distinct names'):
         generate_dataset(str(tmp_path), 2, sensor='sonar')
-    with pytest.raises(Talk2RadarDataError, match='sensors must be distinct names'):
+    with pytest.raises(InvalidInputError, match='sensors must be distinct names'):
         generate_dataset(str(tmp_path), 2, sensors=['radar', 'radar'])
-    with pytest.raises(Talk2RadarDataError, match='num_frames'):
+    with pytest.raises(InvalidInputError, match='num_frames'):
         generate_dataset(str(tmp_path), 0)
 
 

@@ -8,9 +8,8 @@ import json
 
 import pytest
 
-from t2r_plugin.datasets.talk2car import load_talk2car_commands
-from t2r_plugin.datasets.talk2car_synthetic import write_talk2car_set
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.talk2car_converter import load_talk2car_commands
+from t2r_plugin.errors import InvalidInputError
 
 #: The first command of the release's val file, as published.
 RELEASE_COMMAND = {
@@ -59,14 +58,13 @@ def test_test_commands_have_no_referent(tmp_path):
     assert not cmd.has_referent and cmd.translation is None and cmd.box_token is None
 
 
-def test_synthetic_files_are_in_the_release_format(tmp_path):
-    dataset = write_talk2car_set(tmp_path / 'nus', num_scenes=3, samples_per_scene=2)
+def test_synthetic_files_are_in_the_release_format(talk2car_set):
     counts = {}
-    for split, path in dataset.command_files.items():
+    for split, path in talk2car_set.command_files.items():
         commands = load_talk2car_commands(path)
         assert all(c.has_referent == (split != 'test') for c in commands)
         counts[split] = len(commands)
-    assert counts == {'train': 4, 'val': 4, 'test': 4}
+    assert counts == {'train': 6, 'val': 6, 'test': 6}  # 3 key frames x 2 commands
 
 
 def test_whitespace_of_the_command_is_collapsed(tmp_path):
@@ -97,7 +95,7 @@ def test_malformed_fields_name_the_file_and_the_command(tmp_path, change, messag
     path = write(tmp_path, [good, bad])
     with pytest.raises(ValueError, match=message) as err:
         load_talk2car_commands(path)
-    assert isinstance(err.value, Talk2RadarDataError)
+    assert isinstance(err.value, InvalidInputError)
     assert str(err.value).startswith(f'{path}: commands[1]: ')
 
 

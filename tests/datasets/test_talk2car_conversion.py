@@ -1,7 +1,7 @@
 """``t2r create-data --dataset talk2car``: nuScenes + Talk2Car commands -> info files.
 
 The nuScenes tables, LiDAR files and command files are written on the fly
-(:func:`~t2r_plugin.datasets.talk2car_synthetic.write_talk2car_set`); every geometric claim is
+(:func:`~t2r_plugin.datasets.synthetic.talk2car.write_talk2car_set`); every geometric claim is
 checked against the nuScenes devkit itself (``NuScenes.get_sample_data``, ``box_velocity``).
 """
 
@@ -18,26 +18,24 @@ import pytest
 from nuscenes.nuscenes import NuScenes
 from nuscenes.utils.geometry_utils import BoxVisibility
 
-from t2r_plugin.datasets.talk2car import (
+from t2r_plugin.datasets.synthetic.talk2car import write_talk2car_set
+from t2r_plugin.datasets.talk2car_converter import (
     DETECTION_CLASSES,
     create_talk2car_infos,
     info_file_name,
     pose_matrix,
 )
-from t2r_plugin.datasets.talk2car_synthetic import write_talk2car_set
-from tests.foundation.test_startup import run_light
-
-REPO = Path(__file__).resolve().parents[2]
+from tests import REPO
+from tests.cli_helpers import run_light
 
 
 @pytest.fixture(scope='module')
-def talk2car(tmp_path_factory):
-    """A synthetic nuScenes root with command files, its info files and the devkit on it."""
-    dataset = write_talk2car_set(tmp_path_factory.mktemp('talk2car') / 'nuscenes', seed=3)
-    out = Path(dataset.root) / 'infos'
-    written = create_talk2car_infos(dataset.root, dataset.commands_dir, str(out), dataset.version)
+def talk2car(talk2car_set, talk2car_infos):
+    """The session's synthetic nuScenes root with command files, its info files and the devkit
+    on it."""
+    dataset = talk2car_set
     nusc = NuScenes(version=dataset.version, dataroot=dataset.root, verbose=False)
-    infos = {split: pickle.load(open(path, 'rb')) for split, path in written.items()}
+    infos = {split: pickle.load(open(path, 'rb')) for split, path in talk2car_infos.items()}
     return dataset, infos, nusc
 
 
@@ -86,7 +84,9 @@ def test_referent_is_the_devkits_lidar_frame_box(talk2car):
     dataset, infos, nusc = talk2car
     checked = 0
     for split in ('train', 'val'):
-        for info, cmd in zip(infos[split]['data_list'], commands(dataset.command_files[split])):
+        for info, cmd in zip(
+            infos[split]['data_list'], commands(dataset.command_files[split]), strict=True
+        ):
             (inst,) = info['instances']
             assert inst['box_token'] == cmd['box_token'] and inst['category'] == cmd['obj_name']
             box = devkit_lidar_box(nusc, info['token'], cmd['box_token'])
@@ -175,7 +175,7 @@ def test_sample_tokens_may_name_samples(talk2car, tmp_path):
         other.root, other.commands_dir, str(tmp_path / 'o'), other.version
     )
     data = pickle.load(open(written['val'], 'rb'))['data_list']
-    for a, b in zip(data, infos['val']['data_list']):
+    for a, b in zip(data, infos['val']['data_list'], strict=True):
         assert a['instances'] == b['instances'] and a['token'] == b['token']
 
 

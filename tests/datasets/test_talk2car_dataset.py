@@ -5,11 +5,8 @@ import pickle
 import numpy as np
 import pytest
 from mmdet3d.registry import DATASETS
-from mmengine.registry import init_default_scope
 
 import t2r_plugin.registration  # noqa: F401
-from t2r_plugin.datasets.talk2car import create_talk2car_infos
-from t2r_plugin.datasets.talk2car_synthetic import write_talk2car_set
 
 META_KEYS = ('sample_idx', 'prompt', 'prompt_id', 'token', 'lidar2cam', 'box_type_3d')
 LOAD = [
@@ -25,15 +22,7 @@ TRAIN = LOAD + [
 TEST = LOAD + [dict(type='Pack3DDetInputs', keys=['points'], meta_keys=META_KEYS)]
 
 
-@pytest.fixture(autouse=True)
-def _scope():
-    init_default_scope('mmdet3d')
-
-
-@pytest.fixture(scope='module')
-def infos(tmp_path_factory):
-    dataset = write_talk2car_set(tmp_path_factory.mktemp('t2c') / 'nuscenes', seed=1)
-    return create_talk2car_infos(dataset.root, dataset.commands_dir, dataset.root, dataset.version)
+pytestmark = pytest.mark.usefixtures('mmdet3d_scope')
 
 
 def build(ann_file, pipeline=TRAIN, **kwargs):
@@ -42,11 +31,11 @@ def build(ann_file, pipeline=TRAIN, **kwargs):
     )
 
 
-def test_each_command_is_a_sample_with_its_referent(infos):
-    dataset = build(infos['train'], with_velocity=False, filter_empty_gt=False)
-    raw = pickle.load(open(infos['train'], 'rb'))['data_list']
+def test_each_command_is_a_sample_with_its_referent(talk2car_infos):
+    dataset = build(talk2car_infos['train'], with_velocity=False, filter_empty_gt=False)
+    raw = pickle.load(open(talk2car_infos['train'], 'rb'))['data_list']
     assert len(dataset) == len(raw)
-    assert dataset.metainfo['ann_file'] == infos['train']  # what Talk2CarMetric evaluates
+    assert dataset.metainfo['ann_file'] == talk2car_infos['train']  # what Talk2CarMetric evaluates
     for i, info in enumerate(raw):
         sample = dataset[i]['data_samples']
         assert sample.metainfo['prompt'] == info['prompt']
@@ -62,9 +51,9 @@ def test_each_command_is_a_sample_with_its_referent(infos):
         np.testing.assert_allclose(box.tensor[0, 3:7].numpy(), inst['bbox_3d'][3:7], atol=1e-4)
 
 
-def test_points_hold_the_key_frame_and_its_sweeps(infos):
-    dataset = build(infos['val'], pipeline=TEST, test_mode=True)
-    info = pickle.load(open(infos['val'], 'rb'))['data_list'][-1]
+def test_points_hold_the_key_frame_and_its_sweeps(talk2car_infos):
+    dataset = build(talk2car_infos['val'], pipeline=TEST, test_mode=True)
+    info = pickle.load(open(talk2car_infos['val'], 'rb'))['data_list'][-1]
     points = dataset[len(dataset) - 1]['inputs']['points']
     root = dataset.data_root
     key = np.fromfile(f'{root}/samples/LIDAR_TOP/{info["lidar_points"]["lidar_path"]}', np.float32)
@@ -77,20 +66,20 @@ def test_points_hold_the_key_frame_and_its_sweeps(infos):
     assert lags[0] == 0.0 and len(lags) == 1 + min(9, len(info['lidar_sweeps']))
 
 
-def test_velocity_and_class_lists(infos):
-    with_velocity = build(infos['train'])
+def test_velocity_and_class_lists(talk2car_infos):
+    with_velocity = build(talk2car_infos['train'])
     assert with_velocity[0]['data_samples'].gt_instances_3d.bboxes_3d.tensor.shape[1] == 9
-    only_cars = build(infos['train'], metainfo=dict(classes=['car']), with_velocity=False)
+    only_cars = build(talk2car_infos['train'], metainfo=dict(classes=['car']), with_velocity=False)
     for i in range(len(only_cars)):
         assert only_cars[i]['data_samples'].gt_instances_3d.labels_3d.tolist() == [0]
     with pytest.raises(ValueError, match=r"configured classes \['tram'\]"):
-        build(infos['train'], metainfo=dict(classes=['tram']))
+        build(talk2car_infos['train'], metainfo=dict(classes=['tram']))
 
 
-def test_test_split_and_foreign_files(infos, synthetic_set):
-    test = build(infos['test'], pipeline=TEST, test_mode=True)
+def test_test_split_and_foreign_files(talk2car_infos, synthetic_set):
+    test = build(talk2car_infos['test'], pipeline=TEST, test_mode=True)
     assert len(test) == 6 and all(len(test.get_data_info(i)['instances']) == 0 for i in range(6))
     with pytest.raises(ValueError, match='metainfo.dataset is .*Talk2Radar.*expected "Talk2Car"'):
         build(synthetic_set.infos['val'], test_mode=True)
     with pytest.raises(ValueError, match='info file not found'):
-        build(infos['val'] + '.missing', test_mode=True)
+        build(talk2car_infos['val'] + '.missing', test_mode=True)

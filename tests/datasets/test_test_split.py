@@ -13,12 +13,12 @@ from mmengine.config import Config
 from mmengine.registry import init_default_scope
 
 import t2r_plugin  # noqa: F401
-from t2r_plugin.datasets.converter import create_info_files
 from t2r_plugin.datasets.synthetic import synthesize_frame
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.vod_converter import create_info_files
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import calib_to_matrices, read_calib, read_label_file
+from tests import REPO
 
-REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 CONFIG = osp.join(REPO, 'configs', '_base_', 'datasets', 'talk2radar.py')
 
 
@@ -48,13 +48,13 @@ def test_test_split_infos_go_through_the_test_pipeline(cfg, synthetic_set):
 
 
 def test_training_on_the_label_less_split_is_refused(cfg, synthetic_set):
-    with pytest.raises(Talk2RadarDataError, match="the 'test' split has no labels"):
+    with pytest.raises(InvalidInputError, match="the 'test' split has no labels"):
         _build(cfg, 'train_dataloader', synthetic_set.root, synthetic_set.infos['test'])
 
 
 def test_inferencer_answers_prompts_on_a_test_frame(synthetic_set):
     from t2r_plugin.apis import Talk2RadarInferencer
-    from t2r_plugin.demo import DEMO_CONFIG, config_file
+    from t2r_plugin.config_files import DEMO_CONFIG, config_file
 
     info = mmengine.load(synthetic_set.infos['test'])['data_list'][0]
     points = osp.join(synthetic_set.root, info['lidar_points']['lidar_path'])
@@ -113,7 +113,7 @@ def test_each_sensor_folder_holds_the_same_scenes(release_root, sensor):
         prompt = frame.prompts[0]
         boxes = _sensor_boxes(label, calib)
         assert len(boxes) == len(prompt.referents)
-        for box, index in zip(boxes, prompt.referents):
+        for box, index in zip(boxes, prompt.referents, strict=True):
             own = frame.point_owner == index
             if sensor == 'radar':  # moving objects' earlier scans trail behind; scan 0 only
                 own &= points[:, 6] == 0

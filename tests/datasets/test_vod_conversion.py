@@ -10,9 +10,9 @@ import mmengine
 import pytest
 
 from t2r_plugin.cli import main
-from t2r_plugin.datasets.converter import create_info_files
 from t2r_plugin.datasets.synthetic import synthesize_frame
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.vod_converter import create_info_files
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import read_label_file
 
 #: Label lines the VoD release has besides the three benchmark classes (a DontCare region, a
@@ -165,6 +165,6 @@ def test_a_missing_label_file_names_the_file(vod_set, tmp_path):
     frame_id = data.split_ids('val')[0]
     label = osp.join(data.frame_dir('label_2'), frame_id + '.txt')
     os.remove(label)
-    with pytest.raises(Talk2RadarDataError, match=rf'{label}: label file not found'):
+    with pytest.raises(InvalidInputError, match=rf'{label}: label file not found'):
         create_info_files(data.root, 'radar_5frames', str(tmp_path / 'out'), with_prompts=False)
     assert not osp.exists(tmp_path / 'out')  # nothing written

@@ -8,15 +8,14 @@ import os.path as osp
 import numpy as np
 import pytest
 from mmdet3d.registry import DATASETS
-from mmengine.registry import init_default_scope
 
 import t2r_plugin.registration  # noqa: F401
-from t2r_plugin.datasets.camera_fov import points_in_camera_fov
 from t2r_plugin.datasets.synthetic import synthesize_frame
-from t2r_plugin.datasets.talk2radar import Talk2RadarDataset
-from t2r_plugin.datasets.vod import VoDDataset
-from t2r_plugin.datasets.vod_io import read_points
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.talk2radar_dataset import Talk2RadarDataset
+from t2r_plugin.datasets.transforms.camera_fov import points_in_camera_fov
+from t2r_plugin.datasets.vod_dataset import VoDDataset
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.vod_release import read_points
 
 LOAD = dict(type='LoadTalk2RadarPoints')
 PACK = dict(
@@ -26,9 +25,7 @@ PACK = dict(
 )
 
 
-@pytest.fixture(autouse=True)
-def _scope():
-    init_default_scope('mmdet3d')
+pytestmark = pytest.mark.usefixtures('mmdet3d_scope')
 
 
 def build(ann_file, **kwargs):
@@ -51,7 +48,7 @@ def test_boxes_are_the_scene_objects_in_the_sensor_frame(vod_set):
         gt = ann(ds, i)
         boxes = gt['gt_bboxes_3d'].tensor.numpy()
         assert len(boxes) == len(frame.objects)  # every object of the frame
-        for box, label, obj in zip(boxes, gt['gt_labels_3d'], frame.objects):
+        for box, label, obj in zip(boxes, gt['gt_labels_3d'], frame.objects, strict=True):
             assert ds.metainfo['classes'][label] == obj.category
             # label files keep 2 decimals of the camera-frame geometry
             np.testing.assert_allclose(box[:3], obj.center, atol=0.02)
@@ -68,7 +65,7 @@ def test_any_class_set_through_metainfo(vod_set, tmp_path):
         f.write(
             'bicycle 0 1 -1.20 300.00 600.00 340.00 660.00 1.00 0.50 1.70 -5.00 1.60 14.00 1.57\n'
         )
-    from t2r_plugin.datasets.converter import create_info_files
+    from t2r_plugin.datasets.vod_converter import create_info_files
 
     infos = create_info_files(
         data.root, 'radar_5frames', str(tmp_path / 'infos'), with_prompts=False
@@ -118,11 +115,11 @@ def test_points_are_filtered_to_the_camera_field_of_view(vod_set):
 
 
 def test_foreign_and_label_less_infos_are_refused(vod_set, synthetic_set):
-    with pytest.raises(Talk2RadarDataError, match='create-data --no-prompts'):
+    with pytest.raises(InvalidInputError, match='create-data --no-prompts'):
         build(synthetic_set.infos['train'])
-    with pytest.raises(Talk2RadarDataError, match='without --no-prompts'):
+    with pytest.raises(InvalidInputError, match='without --no-prompts'):
         DATASETS.build(dict(type='Talk2RadarDataset', ann_file=vod_set.infos['train']))
-    with pytest.raises(Talk2RadarDataError, match="'test' split has no labels"):
+    with pytest.raises(InvalidInputError, match="'test' split has no labels"):
         build(vod_set.infos['test'])
     assert len(build(vod_set.infos['test'], test_mode=True)) == len(vod_set.split_ids('test'))
 

@@ -10,12 +10,12 @@ import uuid
 
 import pytest
 from mmengine.config import Config
-from mmengine.registry import DATASETS, RUNNERS, init_default_scope
+from mmengine.registry import DATASETS, RUNNERS
 
 import t2r_plugin.registration  # noqa: F401
-from t2r_plugin.demo import DEMO_CONFIG, config_file
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
 from t2r_plugin.engine import Talk2RadarRunner, apply_data_root
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.testing import single_thread
 
 INFO = 'radar_5frames/talk2radar_infos_{}.pkl'
@@ -77,22 +77,23 @@ def test_missing_data_names_the_key_and_the_path_before_the_run(tmp_path):
     cfg = demo_cfg(tmp_path, data_root=str(tmp_path / 'nowhere') + '/')
     runner = RUNNERS.build(cfg)
     want = osp.join(str(tmp_path / 'nowhere') + '/', INFO.format('train'))
-    with pytest.raises(Talk2RadarDataError) as err:
+    with pytest.raises(InvalidInputError) as err:
         runner.train()
     message = str(err.value)
     assert message.startswith(f'train_dataloader.dataset: info file {want} not found')
     assert '(the top-level data_root)' in message and '--cfg-options data_root=DIR' in message
-    with pytest.raises(Talk2RadarDataError, match=r'^test_dataloader\.dataset: info file .*test'):
+    with pytest.raises(InvalidInputError, match=r'^test_dataloader\.dataset: info file .*test'):
         runner.test()
 
 
-def test_a_dataset_without_data_root_builds_lazily_and_says_what_is_missing(tmp_path):
-    init_default_scope('mmdet3d')
+def test_a_dataset_without_data_root_builds_lazily_and_says_what_is_missing(
+    tmp_path, mmdet3d_scope
+):
     cfg = dict(type='Talk2RadarDataset', ann_file=INFO.format('val'), pipeline=[])
     # mmdet3d's init_model builds the test dataset lazily for its metainfo
     meta = DATASETS.build(dict(cfg, lazy_init=True)).metainfo
     assert meta['classes'] == ('Pedestrian', 'Cyclist', 'Car')
-    with pytest.raises(Talk2RadarDataError, match='info file not found .no data_root was given'):
+    with pytest.raises(InvalidInputError, match='info file not found .no data_root was given'):
         DATASETS.build(cfg)
 
 
@@ -101,10 +102,10 @@ def test_metric_refuses_an_ann_file_that_is_not_the_evaluated_dataset(synthetic_
 
     metric = METRICS.build(dict(type='Talk2RadarMetric', ann_file=synthetic_set.infos['test']))
     metric.dataset_meta = dict(classes=['Pedestrian', 'Cyclist', 'Car'], ann_file='/a/val.pkl')
-    with pytest.raises(Talk2RadarDataError, match='is not the info file of the dataset'):
+    with pytest.raises(InvalidInputError, match='is not the info file of the dataset'):
         metric.ann_file  # noqa: B018
     unset = METRICS.build(dict(type='Talk2RadarMetric'))
-    with pytest.raises(Talk2RadarDataError, match='no ann_file'):
+    with pytest.raises(InvalidInputError, match='no ann_file'):
         unset.ann_file  # noqa: B018
     unset.dataset_meta = dict(classes=['Car'], ann_file=synthetic_set.infos['val'])
     assert unset.ann_file == synthetic_set.infos['val']
@@ -117,7 +118,7 @@ def test_the_label_less_test_split_is_not_evaluated_but_can_be_written(synthetic
     cfg = Config.fromfile(str(config_file('_base_/datasets/talk2radar.py')))
     assert cfg.test_dataloader.dataset.ann_file == cfg.val_dataloader.dataset.ann_file
     metric = METRICS.build(dict(type='Talk2RadarMetric', ann_file=synthetic_set.infos['test']))
-    with pytest.raises(Talk2RadarDataError, match='has no labels.*format_only=True'):
+    with pytest.raises(InvalidInputError, match='has no labels.*format_only=True'):
         metric.infos  # noqa: B018
     writer = METRICS.build(
         dict(

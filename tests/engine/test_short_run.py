@@ -19,7 +19,7 @@ from mmengine.config import Config
 from mmengine.registry import RUNNERS
 
 import t2r_plugin.registration  # noqa: F401
-from t2r_plugin.demo import DEMO_CONFIG, config_file
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
 from t2r_plugin.engine import HEADLINE_PATTERN
 from t2r_plugin.testing import single_thread
 

@@ -10,9 +10,9 @@ from mmdet3d.structures import (
     points_cam2img,
 )
 
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.evaluation.annotations import (
-    Talk2RadarEvalWarning,
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.evaluation.functional.annotations import (
+    EvaluationWarning,
     annotation_from_instances,
     annotation_from_objects,
     annotation_lines,
@@ -99,13 +99,13 @@ def test_camera_boxes_pass_through_and_empty_predictions():
 
 def test_bad_predictions_are_rejected():
     boxes = LiDARInstance3DBoxes(torch.tensor([[12.0, 1.5, -0.8, 4.2, 1.8, 1.5, 0.4]]))
-    with pytest.raises(Talk2RadarDataError, match='out of range'):
+    with pytest.raises(InvalidInputError, match='out of range'):
         predictions_to_annotation(boxes, [0.5], [3], CLASSES, lidar2cam(), P2, SIZE, 's1')
-    with pytest.raises(Talk2RadarDataError, match='s1: predicted boxes or scores contain NaN'):
+    with pytest.raises(InvalidInputError, match='s1: predicted boxes or scores contain NaN'):
         predictions_to_annotation(boxes, [float('nan')], [0], CLASSES, lidar2cam(), P2, SIZE, 's1')
-    with pytest.raises(Talk2RadarDataError, match='must be mmdet3d 3D boxes'):
+    with pytest.raises(InvalidInputError, match='must be mmdet3d 3D boxes'):
         predictions_to_annotation(boxes.tensor, [0.5], [0], CLASSES, lidar2cam(), P2, SIZE)
-    with pytest.raises(Talk2RadarDataError, match='1 boxes but 2 scores'):
+    with pytest.raises(InvalidInputError, match='1 boxes but 2 scores'):
         predictions_to_annotation(boxes, [0.5, 0.2], [0], CLASSES, lidar2cam(), P2, SIZE)
 
 
@@ -149,14 +149,14 @@ def test_ground_truth_from_info_instances():
         'Van 0.00 1 -0.2000 1.0000 2.0000 3.0000 4.0000 2.0000 1.9000 4.5000 1.0000 2.0000 '
         '3.0000 0.1000'
     )
-    with pytest.raises(Talk2RadarDataError, match=r'infos.pkl \(sample_idx 0\): instance 0'):
+    with pytest.raises(InvalidInputError, match=r'infos.pkl \(sample_idx 0\): instance 0'):
         annotation_from_instances([dict(name='Car', bbox=[1, 2, 3, 4])], 'infos.pkl (sample_idx 0)')
-    with pytest.raises(Talk2RadarDataError, match='NaN'):
+    with pytest.raises(InvalidInputError, match='NaN'):
         annotation_from_instances([dict(inst[0], alpha=float('nan'))], 'x')
     # the label rules of t2r_plugin.io.kitti hold for instances too
-    with pytest.raises(Talk2RadarDataError, match=r'x: instance 0 \(Van\): occlusion level'):
+    with pytest.raises(InvalidInputError, match=r'x: instance 0 \(Van\): occlusion level'):
         annotation_from_instances([dict(inst[0], occluded=1.7)], 'x')
-    with pytest.raises(Talk2RadarDataError, match=r'x: instance 0 \(Van\): box size'):
+    with pytest.raises(InvalidInputError, match=r'x: instance 0 \(Van\): box size'):
         annotation_from_instances([dict(inst[0], bbox_3d=[1, 2, 3, 0.0, 2.0, 1.9, 0.1])], 'x')
 
 
@@ -166,7 +166,7 @@ def test_degenerate_predicted_boxes_are_dropped_with_a_count():
             [[12.0, 1.5, -0.8, 4.2, 1.8, 1.5, 0.4], [14.0, 1.5, -0.8, 4.2, 1e-6, 1.5, 0.4]]
         )
     )
-    with pytest.warns(Talk2RadarEvalWarning, match='s1: dropped 1 of 2 predicted boxes'):
+    with pytest.warns(EvaluationWarning, match='s1: dropped 1 of 2 predicted boxes'):
         anno = predictions_to_annotation(
             boxes, [0.5, 0.6], [2, 2], CLASSES, lidar2cam(), P2, SIZE, 's1'
         )

@@ -6,9 +6,9 @@ import os
 import pytest
 
 from t2r_plugin.cli import main
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.evaluation.annotations import annotation_from_objects
-from t2r_plugin.evaluation.vod_eval import Talk2RadarEvalWarning, evaluate_label_folders
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.evaluation.functional.annotations import annotation_from_objects
+from t2r_plugin.evaluation.functional.vod_eval import EvaluationWarning, evaluate_label_folders
 from t2r_plugin.io.kitti import parse_label_lines
 from t2r_plugin.testing import random_label_frames, write_label_folders
 
@@ -45,7 +45,7 @@ def test_result_has_every_figure_and_counts(folders):
 def test_missing_prediction_files_count_as_no_detections(tmp_path):
     frames = random_label_frames(5, 12)
     gt_dir, pred_dir = write_label_folders(str(tmp_path / 'a'), frames, missing_pred_every=4)
-    with pytest.warns(Talk2RadarEvalWarning, match='3 of 12 frames have no prediction file'):
+    with pytest.warns(EvaluationWarning, match='3 of 12 frames have no prediction file'):
         res = evaluate_label_folders(gt_dir, pred_dir)
     assert res['num_missing_pred_files'] == 3
     emptied = [(g, [] if i % 4 == 0 else d) for i, (g, d) in enumerate(frames)]
@@ -58,10 +58,10 @@ def test_missing_prediction_files_count_as_no_detections(tmp_path):
 def test_malformed_line_names_file_and_line(tmp_path):
     write(tmp_path / 'gt', '00001.txt', [GT])
     write(tmp_path / 'pred', '00001.txt', [PRED, 'Car 0 0 1.0 2.0'])
-    with pytest.raises(Talk2RadarDataError, match=r'00001\.txt:2: malformed KITTI label line'):
+    with pytest.raises(InvalidInputError, match=r'00001\.txt:2: malformed KITTI label line'):
         evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'pred'))
     write(tmp_path / 'pred', '00001.txt', [PRED.replace('600.00', '6OO')])
-    with pytest.raises(Talk2RadarDataError, match=r"00001\.txt:1: column 'x1' is not a number"):
+    with pytest.raises(InvalidInputError, match=r"00001\.txt:1: column 'x1' is not a number"):
         evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'pred'))
 
 
@@ -69,11 +69,11 @@ def test_malformed_line_names_file_and_line(tmp_path):
 def test_nan_values_are_an_error(tmp_path, value):
     write(tmp_path / 'gt', '00001.txt', [GT.replace('10.00 -1.47', f'{value} -1.47')])
     write(tmp_path / 'pred', '00001.txt', [PRED])
-    with pytest.raises(Talk2RadarDataError, match=r"gt/00001\.txt:1: column 'z' is"):
+    with pytest.raises(InvalidInputError, match=r"gt/00001\.txt:1: column 'z' is"):
         evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'pred'))
     write(tmp_path / 'gt', '00001.txt', [GT])
     write(tmp_path / 'pred', '00001.txt', [GT + f' {value}'])
-    with pytest.raises(Talk2RadarDataError, match=r"pred/00001\.txt:1: column 'score' is"):
+    with pytest.raises(InvalidInputError, match=r"pred/00001\.txt:1: column 'score' is"):
         evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'pred'))
 
 
@@ -84,7 +84,7 @@ def test_unknown_class_names_are_ignored_with_a_count(tmp_path):
         '00001.txt',
         [PRED, PRED.replace('Car', 'Kar'), PRED.replace('Car', 'Kar')],
     )
-    with pytest.warns(Talk2RadarEvalWarning) as record:
+    with pytest.warns(EvaluationWarning) as record:
         res = evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'pred'))
     messages = [str(w.message) for w in record]
     assert any('1 ground-truth boxes' in m and 'Spaceship' in m for m in messages)
@@ -96,11 +96,11 @@ def test_unknown_class_names_are_ignored_with_a_count(tmp_path):
 def test_empty_or_missing_folders_are_an_error(tmp_path):
     write(tmp_path / 'gt', '00001.txt', [GT])
     os.makedirs(tmp_path / 'empty')
-    with pytest.raises(Talk2RadarDataError, match='contains no .txt label files'):
+    with pytest.raises(InvalidInputError, match='contains no .txt label files'):
         evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'empty'))
-    with pytest.raises(Talk2RadarDataError, match='contains no .txt label files'):
+    with pytest.raises(InvalidInputError, match='contains no .txt label files'):
         evaluate_label_folders(str(tmp_path / 'empty'), str(tmp_path / 'gt'))
-    with pytest.raises(Talk2RadarDataError, match='does not exist'):
+    with pytest.raises(InvalidInputError, match='does not exist'):
         evaluate_label_folders(str(tmp_path / 'nope'), str(tmp_path / 'gt'))
 
 
@@ -108,14 +108,14 @@ def test_predictions_without_ground_truth_and_mixed_score_columns(tmp_path):
     write(tmp_path / 'gt', '00001.txt', [GT])
     write(tmp_path / 'pred', '00001.txt', [PRED])
     write(tmp_path / 'pred', '00002.txt', [PRED])
-    with pytest.raises(Talk2RadarDataError, match='have no ground-truth file.*00002'):
+    with pytest.raises(InvalidInputError, match='have no ground-truth file.*00002'):
         evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'pred'))
     os.remove(tmp_path / 'pred' / '00002.txt')
     write(tmp_path / 'pred', '00001.txt', [PRED, GT])
-    with pytest.raises(Talk2RadarDataError, match=r'00001\.txt:2: prediction file mixes'):
+    with pytest.raises(InvalidInputError, match=r'00001\.txt:2: prediction file mixes'):
         evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'pred'))
     write(tmp_path / 'pred', '00001.txt', [GT])
-    with pytest.warns(Talk2RadarEvalWarning, match='no score column'):
+    with pytest.warns(EvaluationWarning, match='no score column'):
         evaluate_label_folders(str(tmp_path / 'gt'), str(tmp_path / 'pred'))
 
 

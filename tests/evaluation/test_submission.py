@@ -6,9 +6,9 @@ import os
 import mmengine
 import pytest
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import read_label_file
-from tests.evaluation.test_metric import make_infos, run_metric
+from tests.evaluation.metric_helpers import make_infos, run_metric
 
 
 def without_instances(ann):
@@ -59,7 +59,7 @@ def test_a_new_submission_replaces_the_folder_and_a_failed_one_leaves_it(tmp_pat
     before = {n: (out / n).read_text() for n in os.listdir(out)}
 
     # a run that fails (a sample predicted twice) keeps the previous submission
-    with pytest.raises(Talk2RadarDataError, match='predicted twice'):
+    with pytest.raises(InvalidInputError, match='predicted twice'):
         run_metric(samples + samples[:1], ann_file=ann, format_only=True, submission_dir=str(out))
     assert {n: (out / n).read_text() for n in os.listdir(out)} == before
     assert sorted(os.listdir(tmp_path)) == ['infos.pkl', 'sub']
@@ -70,6 +70,6 @@ def test_bad_settings(tmp_path):
     make_infos(ann, num_frames=2)
     with pytest.raises(ValueError, match='format_only=True needs submission_dir'):
         run_metric([], ann_file=ann, format_only=True)
-    with pytest.raises(Talk2RadarDataError, match='no predictions'):
+    with pytest.raises(InvalidInputError, match='no predictions'):
         run_metric([], ann_file=ann, format_only=True, submission_dir=str(tmp_path / 's'))
     assert not (tmp_path / 's').exists()

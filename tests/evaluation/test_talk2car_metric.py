@@ -12,11 +12,8 @@ import pytest
 import torch
 from mmdet3d.structures import LiDARInstance3DBoxes
 
-from t2r_plugin.datasets.talk2car import create_talk2car_infos
-from t2r_plugin.datasets.talk2car_synthetic import write_talk2car_set
-from t2r_plugin.evaluation.talk2car_eval import (
+from t2r_plugin.evaluation.functional.talk2car_eval import (
     DEFAULT_IOU_THRESHOLDS,
-    Talk2CarMetric,
     average_precision,
     box_ious,
     iou_group,
@@ -24,17 +21,9 @@ from t2r_plugin.evaluation.talk2car_eval import (
     referent_boxes,
     top1_hits,
 )
+from t2r_plugin.evaluation.metrics import Talk2CarMetric
 
 CAR = [0.0, 0.0, 0.0, 4.0, 2.0, 1.5, 0.0]  # bottom centre, l, w, h, yaw
-
-
-@pytest.fixture(scope='module')
-def val_infos(tmp_path_factory):
-    dataset = write_talk2car_set(tmp_path_factory.mktemp('t2c') / 'nuscenes', seed=5)
-    written = create_talk2car_infos(
-        dataset.root, dataset.commands_dir, dataset.root, dataset.version
-    )
-    return written
 
 
 def predictions(boxes, scores, labels=None):
@@ -84,7 +73,7 @@ def test_matching_thresholds_and_duplicates():
     # one car referent, IoU 0.6: AP_A's 0.5 is met, AP_B's 0.7 is not
     vehicle = DEFAULT_IOU_THRESHOLDS['A']['vehicle'], DEFAULT_IOU_THRESHOLDS['B']['vehicle']
     ious = [np.array([[0.6], [0.6]])]  # two predictions on it: the second is a duplicate
-    for thr, hit in zip(vehicle, (True, False)):
+    for thr, hit in zip(vehicle, (True, False), strict=True):
         s, tp, n = match_commands([np.array([0.4, 0.9])], ious, [np.array([thr])])
         assert n == 1 and tp.tolist() == [False, hit]  # the better-scored one matched
     # a pedestrian with IoU 0.3: 'other' thresholds 0.25 (A) and 0.5 (B)
@@ -109,8 +98,8 @@ def test_groups():
     assert iou_group('animal') == iou_group('movable_object.debris') == 'other'
 
 
-def test_metric_on_exact_and_on_outranked_referents(val_infos):
-    ann_file = val_infos['val']
+def test_metric_on_exact_and_on_outranked_referents(talk2car_infos):
+    ann_file = talk2car_infos['val']
     infos = pickle.load(open(ann_file, 'rb'))['data_list']
     referents = [referent_boxes(info)[0] for info in infos]
     n = len(referents)
@@ -135,10 +124,10 @@ def test_metric_on_exact_and_on_outranked_referents(val_infos):
     assert nothing['BEV_AP_A'] == 0.0 and nothing['BEV_Acc_A'] == 0.0
 
 
-def test_metric_between_the_thresholds(val_infos):
+def test_metric_between_the_thresholds(talk2car_infos):
     """Boxes grown around the referent to IoU 0.4 (l and w times sqrt(2.5)): AP_A counts the
     referents of the 'other' group (threshold 0.25), not the vehicles (0.5); AP_B none."""
-    ann_file = val_infos['val']
+    ann_file = talk2car_infos['val']
     infos = pickle.load(open(ann_file, 'rb'))['data_list']
     preds, others = [], 0
     for info in infos:
@@ -160,27 +149,29 @@ def test_metric_between_the_thresholds(val_infos):
     assert lenient['BEV_Acc_X'] == lenient['3D_AP_X'] == pytest.approx(100.0)
 
 
-def test_bad_input(val_infos, tmp_path):
+def test_bad_input(talk2car_infos, tmp_path):
     with pytest.raises(ValueError, match='has a referred object .test commands carry none'):
-        run_metric(val_infos['test'], [predictions(np.zeros((0, 7)), [])])
-    with pytest.raises(ValueError, match='no command with sample_idx 99'):
-        metric = Talk2CarMetric(ann_file=val_infos['val'])
+        run_metric(talk2car_infos['test'], [predictions(np.zeros((0, 7)), [])])
+    with pytest.raises(
+        ValueError, match='predictions for sample_idx 99, which the info file does not contain'
+    ):
+        metric = Talk2CarMetric(ann_file=talk2car_infos['val'])
         metric.process({}, [dict(sample_idx=99, pred_instances_3d=predictions([CAR], [1.0]))])
         metric.compute_metrics(metric.results)
     foreign = tmp_path / 'talk2radar_infos_val.pkl'
     foreign.write_bytes(pickle.dumps(dict(metainfo=dict(dataset='Talk2Radar'), data_list=[])))
-    with pytest.raises(ValueError, match='evaluates Talk2Car info files'):
+    with pytest.raises(ValueError, match="evaluates 'Talk2Car' info files"):
         run_metric(str(foreign), [])
     with pytest.raises(ValueError, match='must give the groups'):
-        Talk2CarMetric(ann_file=val_infos['val'], iou_thresholds=dict(A=dict(car=0.5)))
+        Talk2CarMetric(ann_file=talk2car_infos['val'], iou_thresholds=dict(A=dict(car=0.5)))
     with pytest.raises(ValueError, match='recall_points'):
-        Talk2CarMetric(ann_file=val_infos['val'], recall_points=101)
+        Talk2CarMetric(ann_file=talk2car_infos['val'], recall_points=101)
     unset = Talk2CarMetric()
     with pytest.raises(ValueError, match='no ann_file'):
         _ = unset.ann_file
-    unset.dataset_meta = dict(ann_file=val_infos['val'])
-    assert unset.ann_file == val_infos['val']
-    other = Talk2CarMetric(ann_file=val_infos['train'])
-    other.dataset_meta = dict(ann_file=val_infos['val'])
+    unset.dataset_meta = dict(ann_file=talk2car_infos['val'])
+    assert unset.ann_file == talk2car_infos['val']
+    other = Talk2CarMetric(ann_file=talk2car_infos['train'])
+    other.dataset_meta = dict(ann_file=talk2car_infos['val'])
     with pytest.raises(ValueError, match='is not the info file of the dataset evaluated'):
         _ = other.ann_file

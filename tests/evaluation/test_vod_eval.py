@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from t2r_plugin.evaluation.vod_eval import (
+from t2r_plugin.evaluation.functional.vod_eval import (
     DRIVING_CORRIDOR,
     ENTIRE_AREA,
     VoDEvaluator,
@@ -185,7 +185,10 @@ def test_frame_subset_equals_evaluating_only_those_frames():
     mask = np.arange(40) % 3 == 0
     ev = VoDEvaluator([anno(g) for g in gts], [anno(d) for d in dts])
     sub = ev.evaluate(frames=mask)
-    direct = evaluate([g for g, m in zip(gts, mask) if m], [d for d, m in zip(dts, mask) if m])
+    direct = evaluate(
+        [g for g, m in zip(gts, mask, strict=True) if m],
+        [d for d, m in zip(dts, mask, strict=True) if m],
+    )
     assert sub == pytest.approx(direct)
     assert ev.evaluate(frames=np.flatnonzero(mask)) == pytest.approx(direct)
 

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from t2r_plugin.evaluation.vod_eval import ALL_METRICS, evaluate_label_folders
+from t2r_plugin.evaluation.functional.vod_eval import ALL_METRICS, evaluate_label_folders
 from t2r_plugin.testing import random_label_frames, run_vod_devkit, write_label_folders
 
 

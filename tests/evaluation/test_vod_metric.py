@@ -11,12 +11,11 @@ import torch
 from mmdet3d.registry import DATASETS, METRICS
 from mmdet3d.structures import Det3DDataSample, LiDARInstance3DBoxes
 from mmengine.evaluator import Evaluator
-from mmengine.registry import init_default_scope
 from mmengine.structures import InstanceData
 
 import t2r_plugin.registration  # noqa: F401
-from t2r_plugin.datasets.converter import create_info_files
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.vod_converter import create_info_files
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import read_label_file
 from t2r_plugin.testing import run_vod_devkit
 
@@ -31,9 +30,7 @@ EXTRA_LINES = (
 )
 
 
-@pytest.fixture(autouse=True)
-def _scope():
-    init_default_scope('mmdet3d')
+pytestmark = pytest.mark.usefixtures('mmdet3d_scope')
 
 
 @pytest.fixture
@@ -138,7 +135,7 @@ def test_refuses_talk2radar_infos_and_asks_for_known_metrics(synthetic_set):
         METRICS.build(dict(type='VoDMetric', ann_file='x.pkl', metrics=['iou']))
     metric = METRICS.build(dict(type='VoDMetric', ann_file=synthetic_set.infos['val']))
     metric.dataset_meta = dict(classes=list(CLASSES))
-    with pytest.raises(Talk2RadarDataError, match="metainfo.dataset is 'Talk2Radar'"):
+    with pytest.raises(InvalidInputError, match="metainfo.dataset is 'Talk2Radar'"):
         metric.process({}, [dict(sample_idx=0, pred_instances_3d={})])
 
 

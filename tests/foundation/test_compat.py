@@ -10,8 +10,7 @@ import torch
 import t2r_plugin
 from t2r_plugin import compat
 from t2r_plugin.cli import build_parser, main
-
-REPO = Path(__file__).resolve().parents[2]
+from tests import REPO
 
 
 def run_python(code: str, extra_path: Path, python: str = sys.executable):

@@ -19,10 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from t2r_plugin.datasets.converter import create_info_files
 from t2r_plugin.datasets.synthetic import generate_dataset
-
-REPO = Path(__file__).resolve().parents[2]
+from t2r_plugin.datasets.vod_converter import create_info_files
+from tests import REPO
 
 #: Builds from config dicts and reports what the registries hold (appended to each preamble).
 BUILD_AND_REPORT = """
@@ -77,7 +76,7 @@ from mmengine.config import Config
 open(ROOT + '/cfg.py', 'w').write("custom_imports = dict(imports=['t2r_plugin'])\\n")
 Config.fromfile(ROOT + '/cfg.py')
 import t2r_plugin
-PENDING_BEFORE_BUILD = t2r_plugin.registration_pending()
+PENDING_BEFORE_BUILD = t2r_plugin.lazy.registration_pending()
 """,
     'b_light_import_then_runner': """
 import sys
@@ -85,7 +84,7 @@ import t2r_plugin
 assert not {'torch', 'mmengine', 'mmdet3d'} & set(sys.modules), 'import t2r_plugin is heavy'
 from mmengine.runner import Runner
 from mmengine.evaluator import Evaluator
-PENDING_BEFORE_BUILD = t2r_plugin.registration_pending()
+PENDING_BEFORE_BUILD = t2r_plugin.lazy.registration_pending()
 DATASET_BUILDER = lambda cfg: Runner.build_dataloader(
     dict(dataset=cfg, batch_size=1, sampler=dict(type='DefaultSampler', shuffle=False))).dataset
 METRIC_BUILDER = lambda cfg: Evaluator(cfg).metrics[0]
@@ -93,7 +92,7 @@ METRIC_BUILDER = lambda cfg: Evaluator(cfg).metrics[0]
     'c_models_first': """
 import t2r_plugin
 from t2r_plugin.models import GatedGraphFusion
-PENDING_BEFORE_BUILD = t2r_plugin.registration_pending()
+PENDING_BEFORE_BUILD = t2r_plugin.lazy.registration_pending()
 """,
 }
 

@@ -14,35 +14,8 @@ import pytest
 
 import t2r_plugin.datasets
 import t2r_plugin.evaluation
-
-REPO = Path(__file__).resolve().parents[2]
-#: Packages that cost seconds to import; none of them may be loaded by a light command.
-HEAVY = ('torch', 'mmcv', 'mmengine', 'mmdet', 'mmdet3d', 'transformers', 'numba', 'spconv')
-
-RUN_CLI = f"""
-import json, sys
-from t2r_plugin.cli import main
-try:
-    code = main(sys.argv[1:])
-except SystemExit as exit_:
-    code = exit_.code
-print(json.dumps(dict(code=code, heavy=sorted(m for m in {HEAVY!r} if m in sys.modules))),
-      file=sys.stderr)
-"""
-
-
-def run_light(*args: str) -> dict:
-    """Run ``t2r ARGS`` in a fresh process; returns its exit code and the heavy modules."""
-    proc = subprocess.run(
-        [sys.executable, '-c', RUN_CLI, *args],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        timeout=300,
-    )
-    report = json.loads(proc.stderr.strip().splitlines()[-1])
-    report['stdout'] = proc.stdout
-    return report
+from tests import REPO
+from tests.cli_helpers import HEAVY, run_light  # noqa: E402
 
 
 @pytest.fixture(scope='module')
@@ -119,19 +92,19 @@ def test_failing_light_command_imports_no_stack(tmp_path):
         't2r_plugin.errors',
         't2r_plugin.io.kitti',
         't2r_plugin.datasets',
-        't2r_plugin.datasets.converter',
+        't2r_plugin.datasets.vod_converter',
         't2r_plugin.datasets.synthetic',
         't2r_plugin.datasets.prompt_tags',
         't2r_plugin.evaluation',
-        't2r_plugin.evaluation.annotations',
-        't2r_plugin.evaluation.vod_eval',
+        't2r_plugin.evaluation.functional.annotations',
+        't2r_plugin.evaluation.functional.vod_eval',
         't2r_plugin.cli',
         't2r_plugin.stats',
         't2r_plugin.progress',
         't2r_plugin.io.outputs',
-        't2r_plugin.datasets.safe_load',
+        't2r_plugin.io.safe_load',
         't2r_plugin.datasets.point_checks',
-        't2r_plugin.evaluation.label_dirs',
+        't2r_plugin.evaluation.functional.label_dirs',
     ],
 )
 def test_light_modules(module):

@@ -10,7 +10,7 @@ import pytest
 
 @pytest.fixture(scope='session')
 def demo_config() -> str:
-    from t2r_plugin.demo import DEMO_CONFIG, config_file
+    from t2r_plugin.config_files import DEMO_CONFIG, config_file
 
     return str(config_file(DEMO_CONFIG))
 
@@ -88,20 +88,6 @@ def radar_frame(synthetic_set) -> dict:
     first = sorted(velodyne.iterdir())[0]
     calib = Path(synthetic_set.frame_dir('calib')) / (first.stem + '.txt')
     return dict(points=str(first), calib=str(calib))
-
-
-def lidar_like_points(n: int = 700, seed: int = 0) -> np.ndarray:
-    """(n, 4) float32 LiDAR-like points (x, y, z, reflectance); n = 7k reads as 4k radar rows."""
-    rng = np.random.default_rng(seed)
-    return np.stack(
-        [
-            rng.uniform(2, 80, n),
-            rng.uniform(-30, 30, n),
-            rng.uniform(-2, 2, n),
-            rng.uniform(0, 1, n),
-        ],
-        axis=1,
-    ).astype(np.float32)
 
 
 def pytest_terminal_summary(terminalreporter):

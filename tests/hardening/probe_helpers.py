@@ -2,6 +2,7 @@
 
 from typing import List, Sequence
 
+import numpy as np
 import torch
 from mmdet3d.structures import LiDARInstance3DBoxes
 
@@ -37,3 +38,17 @@ def probe_tally(outcomes: Sequence[dict]) -> dict:
         surface = by_surface.setdefault(item['surface'], {})
         surface[item['outcome']] = surface.get(item['outcome'], 0) + 1
     return dict(cases=len(outcomes), by_class=by_class, by_surface=by_surface)
+
+
+def lidar_like_points(n: int = 700, seed: int = 0) -> np.ndarray:
+    """(n, 4) float32 LiDAR-like points (x, y, z, reflectance); n = 7k reads as 4k radar rows."""
+    rng = np.random.default_rng(seed)
+    return np.stack(
+        [
+            rng.uniform(2, 80, n),
+            rng.uniform(-30, 30, n),
+            rng.uniform(-2, 2, n),
+            rng.uniform(0, 1, n),
+        ],
+        axis=1,
+    ).astype(np.float32)

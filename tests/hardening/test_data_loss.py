@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from t2r_plugin.cli import main
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.evaluation.metric import Talk2RadarMetric
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.evaluation.metrics import Talk2RadarMetric
 
 from .probe_helpers import metric_samples
 
@@ -41,12 +41,12 @@ def test_metric_never_writes_into_the_ground_truth(synthetic_set_copy, tmp_path)
     (tmp_path / 'link').symlink_to(label_2)
     for name, dirs in cases.items():
         metric = _metric(ann, **dirs)
-        with pytest.raises(Talk2RadarDataError, match='the ground-truth folder') as err:
+        with pytest.raises(InvalidInputError, match='the ground-truth folder') as err:
             metric.process({}, metric_samples([0]))  # refused before any work
         assert 'label_2' in str(err.value), name
     # the two outputs must not share a folder either
     shared = str(tmp_path / 'out')
-    with pytest.raises(Talk2RadarDataError, match='pred_label_dir .* is gt_label_dir'):
+    with pytest.raises(InvalidInputError, match='pred_label_dir .* is gt_label_dir'):
         _metric(ann, pred_label_dir=shared, gt_label_dir=shared).process({}, metric_samples([0]))
     assert _fingerprint(Path(synthetic_set_copy.root)) == before
     # a folder of its own works and holds one file per sample

@@ -12,7 +12,7 @@ import torch
 
 from t2r_plugin.apis import Talk2RadarInferencer
 from t2r_plugin.cli import main
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import read_calib
 
 CAR = 'Car 0.00 0 -1.57 100.0 200.0 300.0 400.0 1.50 1.80 4.00 1.0 1.6 12.0 -1.57'
@@ -162,7 +162,7 @@ def test_non_utf8_prediction_file_names_file_and_line(label_folders, capsys):
 
 
 def test_data_errors_reach_the_api_as_one_clear_exception(synthetic_set, tmp_path):
-    from t2r_plugin.datasets.safe_load import load_info_file
+    from t2r_plugin.io.safe_load import load_info_file
 
     for data, problem in (
         (b'', 'not a readable info pickle'),
@@ -171,10 +171,10 @@ def test_data_errors_reach_the_api_as_one_clear_exception(synthetic_set, tmp_pat
     ):
         path = tmp_path / 'broken.pkl'
         path.write_bytes(data)
-        with pytest.raises(Talk2RadarDataError, match=problem):
+        with pytest.raises(InvalidInputError, match=problem):
             load_info_file(path)
-    with pytest.raises(Talk2RadarDataError, match=r'infos\.yaml: info files are \.pkl or \.json'):
+    with pytest.raises(InvalidInputError, match=r'infos\.yaml: info files are \.pkl or \.json'):
         load_info_file(tmp_path / 'infos.yaml')
     (tmp_path / 'bad.json').write_bytes(b'{"metainfo": \xff}')
-    with pytest.raises(Talk2RadarDataError, match='bad.json: not UTF-8'):
+    with pytest.raises(InvalidInputError, match='bad.json: not UTF-8'):
         load_info_file(tmp_path / 'bad.json')

@@ -39,15 +39,14 @@ from typing import Callable, Dict, List, Optional
 import numpy as np
 import pytest
 
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
+from tests import REPO
 
-from .conftest import lidar_like_points
-from .probe_helpers import PROBE_OUTCOMES, metric_samples
+from .probe_helpers import PROBE_OUTCOMES, lidar_like_points, metric_samples
 
 SENSOR = 'radar_5frames'
-REPO = Path(__file__).resolve().parents[2]
 CAR = 'Car 0.00 0 -1.57 100.0 200.0 300.0 400.0 1.50 1.80 4.00 1.0 1.6 12.0 -1.57'
-CLEAR_TYPES = (Talk2RadarDataError, ValueError, OSError)
+CLEAR_TYPES = (InvalidInputError, ValueError, OSError)
 
 
 # --------------------------------------------------------------------------------------------
@@ -107,7 +106,7 @@ class Ctx:
 
     def _point_infos_at_copy(self) -> None:
         """The copied info files name this case's copy as their data_root."""
-        from t2r_plugin.datasets.safe_load import load_info_file
+        from t2r_plugin.io.safe_load import load_info_file
 
         for path in self.out.glob('*.pkl'):
             data = load_info_file(path)
@@ -258,8 +257,8 @@ def classify(c: Case, obs: Observed, ctx: Ctx):
 @pytest.fixture(scope='module')
 def pristine(tmp_path_factory):
     """A 6-frame synthetic set and its info files (never changed: each case copies them)."""
-    from t2r_plugin.datasets.converter import create_info_files
     from t2r_plugin.datasets.synthetic import generate_dataset
+    from t2r_plugin.datasets.vod_converter import create_info_files
 
     base = tmp_path_factory.mktemp('probe')
     generate_dataset(str(base / 'data'), num_frames=6, seed=3)
@@ -295,7 +294,7 @@ def append_label(ctx: Ctx, line: str) -> Path:
 
 
 def hostile_infos(ctx: Ctx, payload: object, where: str = 'prompt') -> str:
-    from t2r_plugin.datasets.safe_load import load_info_file
+    from t2r_plugin.io.safe_load import load_info_file
 
     data = load_info_file(ctx.ann)
     data['data_list'][0][where] = payload
@@ -313,7 +312,7 @@ class _Call:
 
 
 def edited_infos(ctx: Ctx, edit: Callable[[dict], object], name: str = 'edited.pkl') -> str:
-    from t2r_plugin.datasets.safe_load import load_info_file
+    from t2r_plugin.io.safe_load import load_info_file
 
     data = load_info_file(ctx.ann)
     result = edit(data)  # an edit in place, or a new object (a list.pop result is not one)
@@ -341,7 +340,7 @@ def build_dataset(ctx: Ctx, ann: str, data_root='given', test_mode=True, index=N
 
 
 def run_metric(ctx: Ctx, ann: Optional[str] = None, indices=(0, 1), **kwargs):
-    from t2r_plugin.evaluation.metric import Talk2RadarMetric
+    from t2r_plugin.evaluation.metrics import Talk2RadarMetric
 
     metric = Talk2RadarMetric(ann_file=ann or ctx.ann, **kwargs)
     metric.dataset_meta = dict(classes=['Pedestrian', 'Cyclist', 'Car'])
@@ -489,7 +488,7 @@ for name, data, needle in (
 
 
 def _bom_stripped(ctx, obs):
-    from t2r_plugin.datasets.safe_load import load_info_file
+    from t2r_plugin.io.safe_load import load_info_file
 
     prompts = [
         d['prompt'] for d in load_info_file(ctx.out / 'talk2radar_infos_train.pkl')['data_list']
@@ -616,7 +615,7 @@ def _(ctx):
 
 
 def _once_with_warning(ctx, obs):
-    from t2r_plugin.datasets.safe_load import load_info_file
+    from t2r_plugin.io.safe_load import load_info_file
 
     frames = [
         d['frame_id'] for d in load_info_file(ctx.out / 'talk2radar_infos_train.pkl')['data_list']
@@ -1347,7 +1346,7 @@ def _json_reads(ctx, obs):
 
 @case(DS, 'JSON infos', expect='fallback', check=_json_reads)
 def _(ctx):
-    from t2r_plugin.datasets.safe_load import load_info_file
+    from t2r_plugin.io.safe_load import load_info_file
 
     path = ctx.tmp / 'infos.json'
     path.write_text(json.dumps(load_info_file(ctx.ann)))
@@ -1519,7 +1518,7 @@ def _(ctx):
     import torch
     from mmdet3d.structures import LiDARInstance3DBoxes
 
-    from t2r_plugin.evaluation.metric import Talk2RadarMetric
+    from t2r_plugin.evaluation.metrics import Talk2RadarMetric
 
     def run():
         metric = Talk2RadarMetric(ann_file=ctx.ann)
@@ -1542,7 +1541,7 @@ def _(ctx):
     import torch
     from mmdet3d.structures import LiDARInstance3DBoxes
 
-    from t2r_plugin.evaluation.metric import Talk2RadarMetric
+    from t2r_plugin.evaluation.metrics import Talk2RadarMetric
 
     def run():
         metric = Talk2RadarMetric(ann_file=ctx.ann)
@@ -1559,7 +1558,7 @@ def _(ctx):
 
 @case(ME, 'predicted label out of range', needle='out of range')
 def _(ctx):
-    from t2r_plugin.evaluation.metric import Talk2RadarMetric
+    from t2r_plugin.evaluation.metrics import Talk2RadarMetric
 
     def run():
         metric = Talk2RadarMetric(ann_file=ctx.ann)
@@ -1577,7 +1576,7 @@ def _labels_written(ctx, obs):
 
 @case(ME, 'JSON infos with label files', expect='fallback', check=_labels_written)
 def _(ctx):
-    from t2r_plugin.datasets.safe_load import load_info_file
+    from t2r_plugin.io.safe_load import load_info_file
 
     path = ctx.tmp / 'infos.json'
     path.write_text(json.dumps(load_info_file(ctx.ann)))

@@ -16,15 +16,14 @@ import numpy as np
 import pytest
 from mmdet3d.registry import DATASETS
 from mmengine.config import Config
-from mmengine.registry import init_default_scope
 
-from t2r_plugin.datasets.safe_load import check_file_id, load_info_file, safe_unpickle
-from t2r_plugin.errors import Talk2RadarDataError
-from t2r_plugin.evaluation.metric import Talk2RadarMetric
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.evaluation.metrics import Talk2RadarMetric
+from t2r_plugin.io.safe_load import check_file_id, load_info_file, safe_unpickle
+from tests import REPO
 
 from .probe_helpers import metric_samples
 
-REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 DATASET_CONFIG = osp.join(REPO, 'configs', '_base_', 'datasets', 'talk2radar.py')
 
 
@@ -65,12 +64,11 @@ def hostile_info_file(good_ann, path, payload):
 
 
 @pytest.mark.parametrize('route', ['load_info_file', 'dataset', 'dataset_data_root', 'metric'])
-def test_crafted_info_pickles_execute_nothing(synthetic_set, tmp_path, route):
-    init_default_scope('mmdet3d')
+def test_crafted_info_pickles_execute_nothing(synthetic_set, tmp_path, route, mmdet3d_scope):
     cfg = Config.fromfile(DATASET_CONFIG)
     for name, payload in payloads(tmp_path / 'marker').items():
         ann = hostile_info_file(synthetic_set.infos['val'], tmp_path / 'evil_infos.pkl', payload)
-        with pytest.raises(Talk2RadarDataError, match=r'evil_infos\.pkl: refused to load') as err:
+        with pytest.raises(InvalidInputError, match=r'evil_infos\.pkl: refused to load') as err:
             if route == 'load_info_file':
                 load_info_file(ann)
             elif route in ('dataset', 'dataset_data_root'):
@@ -106,7 +104,9 @@ def test_info_pickles_of_every_legitimate_kind_still_load(tmp_path):
         assert back['metainfo'] == obj['metainfo']
 
 
-def test_json_infos_from_create_data_are_read_by_every_reader(synthetic_set, tmp_path):
+def test_json_infos_from_create_data_are_read_by_every_reader(
+    synthetic_set, tmp_path, mmdet3d_scope
+):
     from t2r_plugin.cli import main
 
     out = tmp_path / 'infos'
@@ -118,7 +118,6 @@ def test_json_infos_from_create_data_are_read_by_every_reader(synthetic_set, tmp
     assert json.loads(ann.read_text())['metainfo']['dataset'] == 'Talk2Radar'
     pkl = load_info_file(synthetic_set.infos['val'])
     assert load_info_file(ann)['data_list'] == json.loads(json.dumps(pkl['data_list']))
-    init_default_scope('mmdet3d')
     cfg = Config.fromfile(DATASET_CONFIG)
     ds_cfg = copy.deepcopy(cfg.val_dataloader.dataset)
     ds_cfg.update(ann_file=str(ann), data_root=None)  # data_root read from the JSON file
@@ -145,7 +144,7 @@ def test_json_infos_from_create_data_are_read_by_every_reader(synthetic_set, tmp
     ],
 )
 def test_ids_that_would_leave_the_folder_are_refused(bad):
-    with pytest.raises(Talk2RadarDataError, match='cannot name a file'):
+    with pytest.raises(InvalidInputError, match='cannot name a file'):
         check_file_id(bad, 'prompt_id', 'infos.pkl')
     assert check_file_id('00042_1', 'prompt_id', 'infos.pkl') == '00042_1'
     assert check_file_id(17, 'sample_idx', 'infos.pkl') == '17'
@@ -163,21 +162,20 @@ def test_metric_refuses_an_escaping_prompt_id(synthetic_set, tmp_path):
     )
     metric.dataset_meta = dict(classes=['Pedestrian', 'Cyclist', 'Car'])
     metric.process({}, metric_samples([0, 1]))
-    with pytest.raises(Talk2RadarDataError, match=r"prompt_id '\.\./\.\./escaped_0' cannot name"):
+    with pytest.raises(InvalidInputError, match=r"prompt_id '\.\./\.\./escaped_0' cannot name"):
         metric.compute_metrics(metric.results)
     assert not (tmp_path / 'a' / 'escaped_0.txt').exists()
     assert not any(out.iterdir())  # nothing at all was written
 
 
-def test_dataset_refuses_an_escaping_frame_id(synthetic_set, tmp_path):
+def test_dataset_refuses_an_escaping_frame_id(synthetic_set, tmp_path, mmdet3d_scope):
     data = copy.deepcopy(load_info_file(synthetic_set.infos['val']))
     data['data_list'][1]['frame_id'] = '../../../tmp/x'
     ann = tmp_path / 'bad_ids.pkl'
     ann.write_bytes(pickle.dumps(data, protocol=2))
-    init_default_scope('mmdet3d')
     ds_cfg = copy.deepcopy(Config.fromfile(DATASET_CONFIG).val_dataloader.dataset)
     ds_cfg.update(ann_file=str(ann), data_root=synthetic_set.root)
-    with pytest.raises(Talk2RadarDataError, match=r"data_list\[1\]: frame_id '.*' cannot name"):
+    with pytest.raises(InvalidInputError, match=r"data_list\[1\]: frame_id '.*' cannot name"):
         DATASETS.build(ds_cfg)
 
 
@@ -188,7 +186,7 @@ def test_no_module_of_the_package_unpickles_outside_the_safe_loaders():
     for folder, _, files in os.walk(package):
         for name in files:
             path = osp.join(folder, name)
-            if not name.endswith('.py') or path.endswith(osp.join('datasets', 'safe_load.py')):
+            if not name.endswith('.py') or path.endswith(osp.join('io', 'safe_load.py')):
                 continue
             with open(path, encoding='utf-8') as f:
                 for lineno, line in enumerate(f, 1):

@@ -13,10 +13,10 @@ from mmdet3d.registry import TRANSFORMS
 from t2r_plugin.apis import Talk2RadarInferencer, normalize_prompt
 from t2r_plugin.apis.inferencer import check_score_thr, read_points_for
 from t2r_plugin.cli import main
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import parse_label_line
 
-from .conftest import lidar_like_points
+from .probe_helpers import lidar_like_points
 
 CAR = 'Car 0.00 0 -1.57 100.0 200.0 300.0 400.0 1.50 1.80 4.00 1.0 1.6 12.0 -1.57'
 
@@ -32,14 +32,14 @@ def inferencer(demo_config, checkpoints):
 
 def test_checkpoints_that_do_not_fit_the_model_are_errors(demo_config, checkpoints, radar_frame):
     # the text-blind twin's checkpoint under T-RadarNet: the fusion would stay random
-    with pytest.raises(Talk2RadarDataError) as err:
+    with pytest.raises(InvalidInputError) as err:
         Talk2RadarInferencer(demo_config, checkpoints['text_blind'])
     assert 'text_blind.pth: does not fit the model' in str(err.value)
     assert 'model tensors missing from the checkpoint (text_fusion: ' in str(err.value)
     assert '--allow-partial' in str(err.value)
     # an empty state_dict: an error even when partial loading is allowed
     for allow in (False, True):
-        with pytest.raises(Talk2RadarDataError, match='empty.pth: .*empty state_dict'):
+        with pytest.raises(InvalidInputError, match='empty.pth: .*empty state_dict'):
             Talk2RadarInferencer(demo_config, checkpoints['empty'], allow_partial=allow)
     # the explicit escape hatch loads what fits, loudly
     with pytest.warns(UserWarning, match='does not fit the model.*loading the'):
@@ -61,7 +61,7 @@ def test_frozen_text_encoder_may_be_absent_from_a_checkpoint(
     prompts = ['the car on the left', 'the cyclist ahead']
     want = inferencer(radar_frame['points'], prompts, score_thr=0.0)
     for other in (light, heavy):
-        for x, y in zip(other(radar_frame['points'], prompts, score_thr=0.0), want):
+        for x, y in zip(other(radar_frame['points'], prompts, score_thr=0.0), want, strict=True):
             np.testing.assert_allclose(x['scores_3d'], y['scores_3d'], rtol=1e-5, atol=1e-6)
 
 
@@ -75,14 +75,14 @@ def test_a_lidar_file_read_as_radar_is_an_error(inferencer, tmp_path):
     lidar.tofile(path)
     problem = r'lidar\.bin: does not read as 7-feature points .*time value'
     loader = TRANSFORMS.build(dict(type='LoadTalk2RadarPoints'))
-    with pytest.raises(Talk2RadarDataError, match=problem):
+    with pytest.raises(InvalidInputError, match=problem):
         loader(dict(lidar_points=dict(lidar_path=str(path), num_pts_feats=7)))
     assert loader(dict(lidar_points=dict(lidar_path=str(path), num_pts_feats=4)))[
         'points'
     ].shape == (700, 4)
-    with pytest.raises(Talk2RadarDataError, match=problem):
+    with pytest.raises(InvalidInputError, match=problem):
         inferencer(str(path), 'the car')
-    with pytest.raises(Talk2RadarDataError, match='<points array>: does not read as'):
+    with pytest.raises(InvalidInputError, match='<points array>: does not read as'):
         inferencer(lidar.reshape(-1, 7), 'the car')
     # the check follows the config's loader (its column names, check_layout=False)
     cfg = copy.deepcopy(inferencer.cfg)
@@ -91,14 +91,14 @@ def test_a_lidar_file_read_as_radar_is_an_error(inferencer, tmp_path):
 
 
 def test_the_converter_refuses_a_lidar_file_in_a_radar_folder(synthetic_set_copy, tmp_path):
-    from t2r_plugin.datasets.converter import create_info_files
+    from t2r_plugin.datasets.vod_converter import create_info_files
 
     velodyne = synthetic_set_copy.frame_dir('velodyne')
     import os
 
     name = sorted(os.listdir(velodyne))[0]
     lidar_like_points(700).tofile(os.path.join(velodyne, name))
-    with pytest.raises(Talk2RadarDataError, match=rf'{name}: does not read as 7-feature points'):
+    with pytest.raises(InvalidInputError, match=rf'{name}: does not read as 7-feature points'):
         create_info_files(synthetic_set_copy.root, synthetic_set_copy.sensor, str(tmp_path / 'o'))
 
 
@@ -142,7 +142,7 @@ def test_prompt_bom_is_stripped_and_control_characters_refused():
 @pytest.mark.parametrize('size', ['0.00 1.80 4.00', '1.50 0.00 4.00', '1.50 -1.80 4.00'])
 def test_zero_and_negative_box_sizes_are_refused_everywhere(size, tmp_path, capsys):
     line = CAR.replace('1.50 1.80 4.00', size)
-    with pytest.raises(Talk2RadarDataError, match='box size .* must be > 0'):
+    with pytest.raises(InvalidInputError, match='box size .* must be > 0'):
         parse_label_line(line, 'x.txt:1')
     gt, pred = tmp_path / 'gt', tmp_path / 'pred'
     gt.mkdir()

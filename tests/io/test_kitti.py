@@ -12,25 +12,27 @@ import numpy as np
 import pytest
 
 from t2r_plugin.cli import main
-from t2r_plugin.datasets.converter import create_info_files
 from t2r_plugin.datasets.synthetic import generate_dataset
-from t2r_plugin.errors import Talk2RadarDataError
+from t2r_plugin.datasets.vod_converter import create_info_files
+from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.geometry import (
+    camera_box_corners,
+    image_box_extent,
+    image_boxes,
+    observation_angle,
+    wrap_angle,
+)
 from t2r_plugin.io.kitti import (
     GEOMETRY_DECIMALS,
     LABEL_COLUMNS,
     SCORE_DECIMALS,
     KittiObject,
     calib_to_matrices,
-    camera_box_corners,
     format_label_line,
-    image_box_extent,
-    image_boxes,
-    observation_angle,
     parse_label_line,
     parse_label_lines,
     read_calib,
     read_label_file,
-    wrap_angle,
     write_calib,
     write_label_file,
 )
@@ -83,7 +85,7 @@ def _check(route, problem, source):
     """Run ``route``; it must pass (problem None) or fail naming ``source`` and the problem."""
     if problem is None:
         return route()
-    with pytest.raises(Talk2RadarDataError, match=re.escape(source) + ': ' + problem):
+    with pytest.raises(InvalidInputError, match=re.escape(source) + ': ' + problem):
         route()
 
 
@@ -134,7 +136,7 @@ def test_non_utf8_bytes_name_file_and_line(small_set, tmp_path, capsys):
     label.write_bytes(label.read_bytes() + b'Caf\xe9 0.00 0 0 1 2 3 4 1 1 1 1 1 1 0 1\n')
     lineno = len(label.read_bytes().splitlines())
     with pytest.raises(
-        Talk2RadarDataError, match=re.escape(f'{label}:{lineno}: not UTF-8 text (byte 0xe9')
+        InvalidInputError, match=re.escape(f'{label}:{lineno}: not UTF-8 text (byte 0xe9')
     ):
         create_info_files(str(root), SENSOR, str(tmp_path / 'infos'))
     gt = tmp_path / 'gt'
@@ -151,7 +153,7 @@ def test_non_utf8_bytes_name_file_and_line(small_set, tmp_path, capsys):
 
 
 def test_predictions_do_not_mix_score_columns(tmp_path):
-    with pytest.raises(Talk2RadarDataError, match=r'p\.txt:3: prediction file mixes'):
+    with pytest.raises(InvalidInputError, match=r'p\.txt:3: prediction file mixes'):
         parse_label_lines([CAR + ' 0.5', '', CAR], 'p.txt', prediction=True)
     assert len(parse_label_lines([CAR + ' 0.5', CAR], 'gt.txt')) == 2  # ground truth may
 
@@ -176,7 +178,7 @@ def test_round_trip_at_the_documented_precision(tmp_path):
     path = tmp_path / 'labels.txt'
     write_label_file(path, objects)
     back = read_label_file(path, prediction=True)
-    for a, b in zip(objects, back):
+    for a, b in zip(objects, back, strict=True):
         assert (a.name, a.occluded) == (b.name, b.occluded)
         assert abs(a.truncated - b.truncated) <= 0.005
         for key in ('alpha', 'bbox', 'dimensions', 'location', 'rotation_y'):
@@ -238,7 +240,7 @@ ZEROS_3X4 = ' '.join(['0'] * 12)
 def test_calibration_refusals(text, problem, tmp_path):
     path = tmp_path / 'calib.txt'
     path.write_text(text + '\n')
-    with pytest.raises(Talk2RadarDataError, match=re.escape(str(path)) + problem):
+    with pytest.raises(InvalidInputError, match=re.escape(str(path)) + problem):
         read_calib(path)
 
 
@@ -278,7 +280,7 @@ def test_camera_box_corners_are_mmdet3d_corners():
     ours = camera_box_corners(boxes[:, :3], boxes[:, 3:6], boxes[:, 6])
     ref = CameraInstance3DBoxes(torch.tensor(boxes, dtype=torch.float64)).corners.numpy()
     # the same point set (mmdet3d orders corners its own way)
-    for a, b in zip(ours, ref):
+    for a, b in zip(ours, ref, strict=True):
         assert np.abs(a[:, None, :] - b[None, :, :]).sum(-1).min(1).max() < 1e-5  # float32
 
 

@@ -4,9 +4,6 @@ The crops keep every module of the stock config and only shrink the BEV range
 (`t2r_plugin.testing.crop_point_cloud_range` says what is re-derived and why).
 """
 
-from pathlib import Path
-
-REPO = Path(__file__).resolve().parents[2]
 #: The Talk2Radar configs of the four stock detectors made text-conditioned by config.
 TEXT_CONFIGS = {
     'pointpillars': 'configs/text_conditioned/'

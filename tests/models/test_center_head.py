@@ -4,7 +4,6 @@ import pytest
 import torch
 from mmdet3d.registry import MODELS
 from mmdet3d.structures import LiDARInstance3DBoxes
-from mmengine.registry import init_default_scope
 from mmengine.structures import InstanceData
 
 import t2r_plugin  # noqa: F401  (registration)
@@ -65,9 +64,7 @@ def head_cfg(with_vel):
     )
 
 
-@pytest.fixture(autouse=True)
-def _scope():
-    init_default_scope('mmdet3d')
+pytestmark = pytest.mark.usefixtures('mmdet3d_scope')
 
 
 def gt(box_dim):

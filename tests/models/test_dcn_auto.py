@@ -10,7 +10,7 @@ from mmdet3d.registry import MODELS
 
 from t2r_plugin.models.layers import DCNAuto, DCNTorch, DCNv2Auto, DCNv2Torch, mmcv_dcn_available
 from t2r_plugin.testing import load_config
-from tests.models._text_detectors import REPO
+from tests import REPO
 
 #: (mmcv layer, pure-PyTorch layer, device-dispatching layer)
 KINDS = {

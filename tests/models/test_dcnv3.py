@@ -235,7 +235,7 @@ def test_matches_mmcv_modulated_deform_conv(k, s, p, d, groups, deform_groups):
     grad_out = torch.randn_like(want)
     want.backward(grad_out)
     got.backward(grad_out)
-    for a, b in zip(mine, args):
+    for a, b in zip(mine, args, strict=True):
         torch.testing.assert_close(a.grad, b.grad, rtol=1e-7, atol=1e-7)
 
 
@@ -271,7 +271,7 @@ def test_mmcv_core_path_equals_pytorch_path():
     torch.testing.assert_close(got, want, rtol=1e-9, atol=1e-9)
     g1 = torch.autograd.grad(got.sum(), (x, offset))
     g2 = torch.autograd.grad(want.sum(), (x, offset))
-    for a, b in zip(g1, g2):
+    for a, b in zip(g1, g2, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-7, atol=1e-7)
 
     dcn = DCNv3(8, groups=2, impl='pytorch')

@@ -13,8 +13,8 @@ from mmengine.registry import init_default_scope
 from mmengine.runner import load_checkpoint, save_checkpoint
 
 import t2r_plugin.registration  # noqa: F401  (allowlists mmengine's checkpoint globals)
-from t2r_plugin.demo import DEMO_CONFIG, config_file
-from t2r_plugin.models.frozen_weights import METADATA_KEY, FrozenWeightsMismatch, weights_sha1
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
+from t2r_plugin.models.frozen_weights import METADATA_KEY, FrozenWeightsMismatchError, weights_sha1
 from t2r_plugin.testing import load_config
 
 ENCODER = 'text_encoder.encoder.'
@@ -111,7 +111,7 @@ def test_a_slim_checkpoint_of_another_encoder_is_refused(model_cfg, tmp_path):
     sd._metadata['text_encoder'][METADATA_KEY]['sha1'] = '0' * 40
     path = tmp_path / 'other.pth'
     save_checkpoint(sd, str(path))
-    with pytest.raises(FrozenWeightsMismatch, match='frozen weights of .encoder.*differ'):
+    with pytest.raises(FrozenWeightsMismatchError, match='frozen weights of .encoder.*differ'):
         load_checkpoint(build(model_cfg), str(path), map_location='cpu')
 
 

@@ -19,7 +19,8 @@ from t2r_plugin.testing import (
     point_cloud_range,
     synthetic_frame,
 )
-from tests.models._text_detectors import CROPS, PROMPTS, REPO, TEXT_CONFIGS
+from tests import REPO
+from tests.models._text_detectors import CROPS, PROMPTS, TEXT_CONFIGS
 
 
 @pytest.fixture(scope='module')
@@ -66,7 +67,7 @@ def test_k_prompts_of_one_frame_equal_k_single_runs(model_cfg):
     model.eval()
     data = frame(model_cfg, PROMPTS[0])
     multi = model.predict_prompts(pseudo_collate([data]), PROMPTS)
-    for prompt, got in zip(PROMPTS, multi):
+    for prompt, got in zip(PROMPTS, multi, strict=True):
         with torch.no_grad():
             (want,) = model.test_step(pseudo_collate([frame(model_cfg, prompt)]))
         assert got.metainfo['prompt'] == prompt

@@ -13,7 +13,7 @@ from t2r_plugin.models import (
     masked_max_pool,
     masked_mean_pool,
 )
-from t2r_plugin.models.fusion import BaseFusion
+from t2r_plugin.models.text_fusion import BaseFusion
 from t2r_plugin.testing import random_text_features
 
 

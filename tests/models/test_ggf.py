@@ -59,7 +59,7 @@ def test_graph_features_see_exactly_the_shift_neighbourhood():
 
 def test_uses_the_shared_aggregation(monkeypatch):
     calls = []
-    import t2r_plugin.models.fusion.ggf as ggf_mod
+    import t2r_plugin.models.text_fusion.ggf as ggf_mod
 
     monkeypatch.setattr(
         ggf_mod,
@@ -126,7 +126,7 @@ def test_multi_stage_wrapper_fuses_all_three_stages():
     text = random_text_features(2)
     out = fusion(feats, text)
     assert [o.shape for o in out] == [f.shape for f in feats]
-    assert all(not torch.allclose(o, f) for o, f in zip(out, feats))
+    assert all(not torch.allclose(o, f) for o, f in zip(out, feats, strict=True))
     for i in range(3):
         assert torch.allclose(out[i], fusion.fusions[i](feats[i], text))
 

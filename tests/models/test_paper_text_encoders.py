@@ -61,7 +61,7 @@ def test_loads_the_family_by_path_with_its_own_tokenizer(family):
     assert torch.equal(mask, ref['attention_mask'].bool())
     assert ids.shape == mask.shape == (4, 30)
     lengths = mask.sum(1)
-    for row, n in zip(ids.tolist(), lengths.tolist()):
+    for row, n in zip(ids.tolist(), lengths.tolist(), strict=True):
         pieces = tok.convert_ids_to_tokens(row)
         assert pieces[0] == first and pieces[n - 1] == last  # special tokens around the prompt
         assert all(p == pad for p in pieces[n:])  # padding at the end, masked out

@@ -10,7 +10,7 @@ from mmengine.runner import Runner
 
 import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.models import GatedGraphFusion
-from tests.models._text_detectors import REPO
+from tests import REPO
 
 CONFIG = REPO / (
     'projects/GGFDetector/configs/'
@@ -63,7 +63,7 @@ def test_trains_a_few_iterations_on_the_synthetic_set(synthetic_set, tmp_path, m
     losses = runner.message_hub.get_scalar('train/loss').data[0]
     assert len(losses) == iters and all(torch.isfinite(torch.tensor(losses)))
     assert losses[-1] < losses[0], losses  # it learns
-    assert all(not torch.equal(a, b) for a, b in zip(before, model.ggf.parameters()))
+    assert all(not torch.equal(a, b) for a, b in zip(before, model.ggf.parameters(), strict=True))
     assert (tmp_path / 'work' / f'iter_{iters}.pth').is_file()
 
     metrics = runner.val()

@@ -14,12 +14,12 @@ from mmdet3d.registry import DATASETS, MODELS
 from mmengine.config import Config
 from mmengine.dataset import pseudo_collate
 from mmengine.optim import OptimWrapper
-from mmengine.registry import PARAM_SCHEDULERS, init_default_scope
+from mmengine.registry import PARAM_SCHEDULERS
 
 import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.models.text_encoders import OFFLINE_CONFIG, PAPER_TEXT_MODEL
 from t2r_plugin.testing import assert_same_detections, crop_point_cloud_range, use_text_model
-from tests.models._text_detectors import REPO
+from tests import REPO
 
 PROJECT = REPO / 'projects' / 'T-RadarNet'
 CONFIGS = sorted(p for p in (PROJECT / 'configs').rglob('*.py') if '_base_' not in p.parts)
@@ -36,11 +36,7 @@ def train_pipeline(cfg):
     return [t['type'] for t in (dataset.get('pipeline') or dataset.dataset.pipeline)]
 
 
-@pytest.fixture(autouse=True)
-def _mmdet3d_scope():
-    # nested builds (data preprocessor, pipeline) resolve names in the default scope, as the
-    # runner sets it from the config's default_scope
-    init_default_scope('mmdet3d')
+pytestmark = pytest.mark.usefixtures('mmdet3d_scope')
 
 
 def rel(path):
@@ -217,7 +213,9 @@ def test_the_authors_public_recipe_is_a_second_schedule():
     assert lrs[80] < 2e-5 and betas[80] > 0.999
     # the paper's cosine, for comparison: 1e-3 falling monotonically, beta1 constant
     cos = scheduled_values(paper, 80)
-    assert cos[0][0] == pytest.approx(1e-3) and all(a[0] >= b[0] for a, b in zip(cos, cos[1:]))
+    assert cos[0][0] == pytest.approx(1e-3) and all(
+        a[0] >= b[0] for a, b in zip(cos, cos[1:], strict=False)
+    )
     assert {b for _, b in cos} == {0.95}
 
 
@@ -256,10 +254,10 @@ def test_t_radarnet_trains_and_predicts_per_prompt_on_the_real_pipeline(syntheti
         hook.remove()
     batched, per_prompt = heads[0], heads[1:]
     for k, single in enumerate(per_prompt):
-        for task_b, task_s in zip(batched, single):
+        for task_b, task_s in zip(batched, single, strict=True):
             for key, value in task_s[0].items():
                 assert torch.allclose(task_b[0][key][k : k + 1], value, rtol=1e-4, atol=1e-4), key
-    for prompt, got, want in zip(prompts, multi, singles):
+    for prompt, got, want in zip(prompts, multi, singles, strict=True):
         assert got.metainfo['prompt'] == prompt
         assert len(want.pred_instances_3d.scores_3d) > 0
         assert_same_detections(got.pred_instances_3d, want.pred_instances_3d)

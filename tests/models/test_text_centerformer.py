@@ -16,13 +16,13 @@ from pathlib import Path
 import pytest
 import torch
 from mmengine.config import Config
-from mmengine.registry import RUNNERS, init_default_scope
+from mmengine.registry import RUNNERS
 
 import t2r_plugin.registration  # noqa: F401
 from t2r_plugin.models.text_encoders import PAPER_TEXT_MODEL
 from t2r_plugin.testing import short_run, single_thread, use_text_model, write_synthetic_set
+from tests import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 PROJECT = REPO / 'projects' / 'TextCenterFormer'
 CONFIGS = sorted((PROJECT / 'configs').glob('*.py'))
 FUSIONS = {'ggf': 'GatedGraphFusion', 'hdp': 'HadamardFusion', 'mhca': 'CrossAttentionFusion'}
@@ -58,7 +58,7 @@ def test_dynamic_scatter_matches_a_loop(ops):
         valid = (coors >= 0).all(1)
         keys = {tuple(c.tolist()) for c in coors[valid]}
         assert voxels.dtype == torch.int32 and {tuple(v.tolist()) for v in voxels} == keys
-        for feat, voxel in zip(out, voxels):
+        for feat, voxel in zip(out, voxels, strict=True):
             members = feats[valid & (coors == voxel).all(1)]
             want = dict(mean=members.mean(0), sum=members.sum(0), max=members.max(0).values)
             torch.testing.assert_close(feat, want[reduce])
@@ -132,10 +132,15 @@ def lidar_set(tmp_path_factory):
 @pytest.mark.slow
 @pytest.mark.parametrize('path', CONFIGS, ids=lambda p: p.name)
 def test_config_trains_and_predicts_with_a_checkout(
-    path, synthetic_set, lidar_set, tiny_albert, tmp_path, monkeypatch
+    path,
+    synthetic_set,
+    lidar_set,
+    tiny_albert,
+    tmp_path,
+    monkeypatch,
+    mmdet3d_scope,
 ):
     monkeypatch.syspath_prepend(CHECKOUT)  # projects.CenterFormer beside projects.TextCenterFormer
-    init_default_scope('mmdet3d')
     cfg = use_text_model(Config.fromfile(str(path)), tiny_albert)
     head = sys.modules['projects.CenterFormer.centerformer.centerformer_head']
     assert hasattr(head.boxes_iou3d, 'cuda') and hasattr(head.nms_iou3d, 'cuda')  # CPU paths in

@@ -12,7 +12,6 @@ from mmdet3d.models.detectors import CenterPoint, VoxelNet
 from mmdet3d.registry import MODELS
 from mmengine.config import Config
 from mmengine.optim import OptimWrapper
-from mmengine.registry import init_default_scope
 
 import t2r_plugin  # noqa: F401  (registration, spconv CPU backward fix)
 from t2r_plugin.models import TextConditionedMixin
@@ -42,11 +41,7 @@ STOCK_CLASS = {
 _MODELS = {}
 
 
-@pytest.fixture(autouse=True)
-def _mmdet3d_scope():
-    # nested builds (data preprocessor, pipeline) resolve names in the default scope, as the
-    # runner sets it from the config's default_scope
-    init_default_scope('mmdet3d')
+pytestmark = pytest.mark.usefixtures('mmdet3d_scope')
 
 
 def built(name):
@@ -122,9 +117,12 @@ def test_detector_trains_a_step_and_predicts_with_prompts(name):
     log = model.train_step(batch(items), optim)
     assert torch.isfinite(log['loss'])
     assert any(k.endswith('loss_bbox') and float(v) > 0 for k, v in log.items())
-    changed = [not torch.equal(a, b) for a, b in zip(fusion_before, model.text_fusion.parameters())]
+    changed = [
+        not torch.equal(a, b)
+        for a, b in zip(fusion_before, model.text_fusion.parameters(), strict=True)
+    ]
     assert all(changed)  # every fusion weight (incl. the text projection) was trained
-    for a, b in zip(text_before, model.text_encoder.parameters()):
+    for a, b in zip(text_before, model.text_encoder.parameters(), strict=True):
         assert torch.equal(a, b)  # the frozen text encoder was not
 
     # prediction, and the prompt changes what the neck sees
@@ -144,7 +142,7 @@ def test_detector_trains_a_step_and_predicts_with_prompts(name):
     assert len(pred.bboxes_3d) == len(pred.scores_3d) == len(pred.labels_3d) > 0
     assert torch.isfinite(pred.bboxes_3d.tensor).all()
     assert results[0].metainfo['prompt'] == PROMPTS[0]
-    assert any(not torch.allclose(a, b) for a, b in zip(captured[0], captured[1]))
+    assert any(not torch.allclose(a, b) for a, b in zip(captured[0], captured[1], strict=True))
 
 
 @pytest.mark.parametrize('name', ['pointpillars', 'centerpoint_pillar'])
@@ -175,7 +173,7 @@ def test_multi_prompt_inference_equals_single_prompt_runs(name):
     assert [r.metainfo['prompt_id'] for r in multi] == ['p0', 'p1', 'p2', 'p3']
 
     with torch.no_grad():
-        for prompt, got in zip(prompts, multi):
+        for prompt, got in zip(prompts, multi, strict=True):
             single_sample = sample.clone()
             single_sample.set_metainfo(dict(prompt=prompt))
             want = model.test_step(batch([(points, single_sample)]))[0].pred_instances_3d
@@ -245,5 +243,5 @@ def test_copies_keep_their_own_conditioning_and_tensor_mode_works():
         data = net.data_preprocessor(batch([(points, sample)]), False)
         with torch.no_grad():
             results.extend(net(data['inputs'], data['data_samples'], mode='tensor'))
-    for a, b in zip(outs, want):  # (cls, bbox, dir) scores per level
-        assert all(torch.allclose(x, y) for x, y in zip(a, b))
+    for a, b in zip(outs, want, strict=True):  # (cls, bbox, dir) scores per level
+        assert all(torch.allclose(x, y) for x, y in zip(a, b, strict=True))

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.training.train_setup import REPO, subprocess_env, tail, venv_bin
+from tests import REPO
+from tests.training.train_setup import subprocess_env, tail, venv_bin
 
 pytestmark = pytest.mark.slow
 
@@ -73,7 +74,7 @@ def usage_run(tmp_path_factory):
         timeout=TIMEOUT_S,
     )
     parts = re.split(r'^### (\d+) \d+$', result.stdout, flags=re.M)
-    outputs = {int(k): v for k, v in zip(parts[1::2], parts[2::2])}
+    outputs = {int(k): v for k, v in zip(parts[1::2], parts[2::2], strict=True)}
     (here / 'usage.log').write_text(result.stdout)  # markers carry the start time of each line
     return dict(here=here, root=root, lines=lines, result=result, out=outputs)
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from t2r_plugin.io.kitti import calib_to_matrices, camera_box_corners, parse_label_line, read_calib
+from t2r_plugin.io.geometry import camera_box_corners
+from t2r_plugin.io.kitti import calib_to_matrices, parse_label_line, read_calib
 from t2r_plugin.stats import (
     dataset_statistics,
     format_tables,

@@ -23,7 +23,7 @@ import torch
 from mmdet3d.registry import DATASETS, MODELS
 from mmengine.registry import init_default_scope
 
-from t2r_plugin.datasets import Talk2RadarDataError
+from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.testing import single_thread
 from tests.training.recorder import load_records
 from tests.training.train_setup import (
@@ -122,7 +122,7 @@ def test_spawned_persistent_workers_train_like_the_main_process(synthetic_set, t
     assert [it['prompt_ids'] for it in with_workers['iters']] == [
         it['prompt_ids'] for it in in_main['iters']
     ]
-    for got, want in zip(with_workers['iters'], in_main['iters']):
+    for got, want in zip(with_workers['iters'], in_main['iters'], strict=True):
         assert got['losses'] == want['losses']
 
 
@@ -156,7 +156,7 @@ def test_corrupt_point_file_mid_epoch_is_reported_with_its_name(synthetic_set_co
     assert result.returncode != 0, tail(result.stdout)
     message = f'{bad_file}: size'
     assert message in result.stdout and 'truncated file' in result.stdout, tail(result.stdout)
-    assert f'{Talk2RadarDataError.__name__}' in result.stdout
+    assert f'{InvalidInputError.__name__}' in result.stdout
     record = load_records(work_dir)[0]
     assert len(record['iters']) == bad_index // batch  # the batches before it trained
     assert not list(work_dir.glob('*.pth'))

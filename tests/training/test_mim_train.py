@@ -2,7 +2,7 @@
 repository config with the plugin loaded from the config's ``custom_imports`` alone: nothing of
 the tests is imported or put on the path of these runs.
 
-The config is ``t2r_plugin.demo.DEMO_CONFIG`` (T-RadarNet at demo size on the
+The config is ``t2r_plugin.config_files.DEMO_CONFIG`` (T-RadarNet at demo size on the
 Talk2Radar dataset base), pointed at the synthetic set and cut to one iteration of one sample
 with ``--cfg-options``, as a user would; ``--resume`` then continues it to a second.
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from t2r_plugin.demo import DEMO_CONFIG
+from t2r_plugin.config_files import DEMO_CONFIG
 from tests.training.train_setup import (
     REPO,
     load_checkpoint,

@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 
 from t2r_plugin.testing import text_model_options
-from tests.training.train_setup import REPO, load_checkpoint, run_command, subprocess_env, tail
+from tests import REPO
+from tests.training.train_setup import load_checkpoint, run_command, subprocess_env, tail
 from tests.training.train_setup import venv_bin as bin_path
 
 pytestmark = pytest.mark.slow

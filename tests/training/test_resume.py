@@ -58,7 +58,7 @@ def assert_same_tree(a, b, path='optimizer'):
             assert_same_tree(a[k], b[k], f'{path}.{k}')
     elif isinstance(a, (list, tuple)):
         assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             assert_same_tree(x, y, f'{path}[{i}]')
     else:
         assert a == b, f'{path}: {a!r} != {b!r}'
@@ -112,7 +112,7 @@ def test_interrupted_run_resumes_with_same_iteration_lr_and_optimizer_state(
     assert steps == {done}
 
     # Then it continues like the uninterrupted run: data order, losses, lr, final weights.
-    for got, want in zip(resumed['iters'], reference['iters'][done:]):
+    for got, want in zip(resumed['iters'], reference['iters'][done:], strict=True):
         assert got['prompt_ids'] == want['prompt_ids']
         assert got['lr'] == pytest.approx(want['lr'], rel=1e-12)
         for key, value in want['losses'].items():

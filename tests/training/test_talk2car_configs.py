@@ -6,21 +6,18 @@ ALBERT (``tiny_albert``), as a user with a local copy would.
 """
 
 import math
-from pathlib import Path
 
 import pytest
 import torch
 from mmdet3d.registry import MODELS
 from mmengine.config import Config
-from mmengine.registry import RUNNERS, init_default_scope
+from mmengine.registry import RUNNERS
 
 import t2r_plugin.registration  # noqa: F401
-from t2r_plugin.datasets.talk2car import create_talk2car_infos
-from t2r_plugin.datasets.talk2car_synthetic import write_talk2car_set
 from t2r_plugin.models.text_encoders import PAPER_TEXT_MODEL
 from t2r_plugin.testing import crop_point_cloud_range, short_run, single_thread, use_text_model
+from tests import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 CONFIGS = sorted((REPO / 'configs' / 'talk2car').glob('*.py'))
 MAIN = (
     REPO
@@ -31,9 +28,7 @@ MAIN = (
 FUSIONS = {'ggf': 'GatedGraphFusion', 'hdp': 'HadamardFusion', 'mhca': 'CrossAttentionFusion'}
 
 
-@pytest.fixture(autouse=True)
-def _scope():
-    init_default_scope('mmdet3d')
+pytestmark = pytest.mark.usefixtures('mmdet3d_scope')
 
 
 def test_the_paper_rows_have_configs():
@@ -74,9 +69,10 @@ def test_config_has_the_talk2car_settings_and_builds(path, tiny_albert):
 
 
 @pytest.mark.slow
-def test_t_radarnet_trains_and_evaluates_on_talk2car(tmp_path, tiny_albert):
-    dataset = write_talk2car_set(tmp_path / 'nuscenes', num_scenes=3, samples_per_scene=3, seed=2)
-    create_talk2car_infos(dataset.root, dataset.commands_dir, dataset.root, dataset.version)
+def test_t_radarnet_trains_and_evaluates_on_talk2car(
+    tmp_path, tiny_albert, talk2car_set, talk2car_infos
+):
+    dataset = talk2car_set
     cfg = use_text_model(Config.fromfile(str(MAIN)), tiny_albert)
     # For CPU speed, 0.32 m pillars over 25.6 x 25.6 m ahead (80 x 80); the synthetic referents
     # stand 8 to 40 m ahead: the ones inside count for the loss, every one for the metric.

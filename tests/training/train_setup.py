@@ -32,8 +32,8 @@ import mmdet3d
 from mmengine.config import Config
 
 from t2r_plugin.testing import DEFAULT_SENSOR, RELEASE_INFO_DIR, set_pillar_size
+from tests import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 SCHEDULE_BASE = REPO / 'configs/_base_/schedules/adamw-cosine-80e.py'
 RUNTIME_BASE = REPO / 'configs/_base_/default_runtime.py'
 MODEL_BASE = REPO / 'configs/_base_/models/pointpillars_hv_secfpn_ggf_talk2radar.py'

@@ -61,7 +61,7 @@ def test_visualizer_registered_and_writes_file(tmp_path):
     # the scope a config sets (earlier tests' runners may leave mmengine's scope current)
     with DefaultScope.overwrite_default_scope('mmdet3d'):
         vis = VISUALIZERS.build(
-            dict(type='Talk2RadarBEVVisualizer', name='t2r_bev_test', save_dir=str(tmp_path))
+            dict(type='Talk2RadarVisualizer', name='t2r_bev_test', save_dir=str(tmp_path))
         )
     vis.dataset_meta = dict(classes=('Pedestrian', 'Cyclist', 'Car'))
     sample = Det3DDataSample(metainfo=dict(prompt='the car ahead'))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from mmdet3d.structures import LiDARInstance3DBoxes
 
-from t2r_plugin.io.kitti import NEAR_PLANE, project_segments
+from t2r_plugin.io.geometry import NEAR_PLANE, project_segments
 from t2r_plugin.visualization.bev import GT_COLOUR
 from t2r_plugin.visualization.camera import (
     BOX_EDGES,
@@ -51,7 +51,7 @@ def test_box_edges_end_at_the_projected_corners():
     assert visible.all() and segments.shape == (1, 14, 2, 2)
     corners = box.corners[0].numpy()
     pairs = np.concatenate([BOX_EDGES, FRONT_DIAGONALS])
-    for (a, b), (uv_a, uv_b) in zip(pairs, segments[0]):
+    for (a, b), (uv_a, uv_b) in zip(pairs, segments[0], strict=True):
         np.testing.assert_allclose(uv_a, pixel(*corners[a]), atol=1e-3)
         np.testing.assert_allclose(uv_b, pixel(*corners[b]), atol=1e-3)
     # 12 edges: every corner on 3 of them; the diagonals join opposite corners of the front face

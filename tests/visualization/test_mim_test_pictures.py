@@ -7,8 +7,9 @@ import pytest
 from mmengine.runner import save_checkpoint
 from PIL import Image
 
-from t2r_plugin.demo import DEMO_CONFIG
-from tests.training.train_setup import REPO, run_command, subprocess_env, tail, venv_bin
+from t2r_plugin.config_files import DEMO_CONFIG
+from tests import REPO
+from tests.training.train_setup import run_command, subprocess_env, tail, venv_bin
 
 pytestmark = pytest.mark.slow
 
