@@ -30,16 +30,12 @@ CONFIG = str(config_file(DEMO_CONFIG))
 CLASSES = ('Pedestrian', 'Cyclist', 'Car')
 
 
-def infer(low_score_checkpoint, frame, out: Path, *extra):
-    args = [
-        'infer',
-        CONFIG,
-        low_score_checkpoint,
-        '--points',
-        frame['points'],
-        '--prompt',
-        'the car',
-    ]
+def infer_args(checkpoint, frame):
+    return ['infer', CONFIG, checkpoint, '--points', frame['points'], '--prompt', 'the car']
+
+
+def infer(checkpoint, frame, out: Path, *extra):
+    args = infer_args(checkpoint, frame)
     assert main(args + ['--json', str(out), *extra]) == 0
     return json.loads(out.read_text())[0]
 
@@ -135,15 +131,7 @@ def test_labels_are_drawn_as_ground_truth(low_score_checkpoint, frame, tmp_path,
 
 
 def test_labels_need_the_calibration_and_a_picture(low_score_checkpoint, frame, tmp_path, capsys):
-    args = [
-        'infer',
-        CONFIG,
-        low_score_checkpoint,
-        '--points',
-        frame['points'],
-        '--prompt',
-        'the car',
-    ]
+    args = infer_args(low_score_checkpoint, frame)
     assert main(args + ['--labels', frame['labels'], '--show', str(tmp_path / 'x.png')]) == 2
     assert 'need --calib' in capsys.readouterr().err
     assert main(args + ['--labels', frame['labels'], '--calib', frame['calib']]) == 2
