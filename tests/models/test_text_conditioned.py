@@ -22,13 +22,13 @@ from t2r_plugin.testing import (
     model_point_features,
     synthetic_frame,
 )
+from tests import REPO
 from tests.models._text_detectors import (
     BOX_DIM,
     CAR_LABEL,
     CROPS,
     MODEL_SIDES,
     PROMPTS,
-    REPO,
     TEXT_CONFIGS,
 )
 
