@@ -69,9 +69,13 @@ def test_points_hold_the_key_frame_and_its_sweeps(talk2car_infos):
 def test_velocity_and_class_lists(talk2car_infos):
     with_velocity = build(talk2car_infos['train'])
     assert with_velocity[0]['data_samples'].gt_instances_3d.bboxes_3d.tensor.shape[1] == 9
-    only_cars = build(talk2car_infos['train'], metainfo=dict(classes=['car']), with_velocity=False)
-    for i in range(len(only_cars)):
-        assert only_cars[i]['data_samples'].gt_instances_3d.labels_3d.tolist() == [0]
+    # one class of the split's referents: every kept command has it as label 0
+    first = int(with_velocity[0]['data_samples'].gt_instances_3d.labels_3d[0])
+    name = with_velocity.metainfo['classes'][first]
+    only_one = build(talk2car_infos['train'], metainfo=dict(classes=[name]), with_velocity=False)
+    assert 0 < len(only_one) < len(with_velocity)
+    for i in range(len(only_one)):
+        assert only_one[i]['data_samples'].gt_instances_3d.labels_3d.tolist() == [0]
     with pytest.raises(ValueError, match=r"configured classes \['tram'\]"):
         build(talk2car_infos['train'], metainfo=dict(classes=['tram']))
 
