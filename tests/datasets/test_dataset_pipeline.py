@@ -140,10 +140,25 @@ def test_boxes_contain_their_points(cfg, synthetic_set):
 
 
 def test_train_pipeline(cfg, synthetic_set):
-    """The real train pipeline (prompt-aware flip / rot-scale-trans, range filters) yields
-    data samples with boxes, 7-feature points and the (possibly rewritten) prompt."""
+    """The dataset base's train pipeline with its named rotation / scaling
+    (``train_pipeline_rot_scale``: prompt-aware flip, then rot-scale-trans, range filters)
+    yields data samples with boxes, 7-feature points and the (possibly rewritten) prompt."""
     np.random.seed(0)
-    ds = _build(cfg, 'train_dataloader', synthetic_set.root, synthetic_set.infos['train'])
+    types = [t['type'] for t in cfg.train_pipeline_rot_scale]
+    assert (
+        types
+        == [t['type'] for t in cfg.train_pipeline][:3]
+        + ['PromptAwareGlobalRotScaleTrans']
+        + [t['type'] for t in cfg.train_pipeline][3:]
+    )  # right after the flip
+    assert 'PromptAwareGlobalRotScaleTrans' not in [t['type'] for t in cfg.train_pipeline]
+    ds = _build(
+        cfg,
+        'train_dataloader',
+        synthetic_set.root,
+        synthetic_set.infos['train'],
+        pipeline=cfg.train_pipeline_rot_scale,
+    )
     raw = {d['sample_idx']: d for d in mmengine.load(synthetic_set.infos['train'])['data_list']}
     flips = rotated = 0
     for _ in range(2):
