@@ -115,7 +115,12 @@ def test_every_shipped_model_with_a_deformable_head_picks_the_kernel_by_device()
         for p in sorted((REPO / root).rglob('*.py'))
         if 'dcn_config' in p.read_text(encoding='utf-8')
     ]
-    assert len(files) >= 2  # the Talk2Radar and Talk2Car T-RadarNet model bases
+    # the T-RadarNet architecture base, and through it the Talk2Radar and Talk2Car model bases
+    files += [
+        T_RADARNET_BASE,
+        T_RADARNET_BASE.with_name('t-radarnet_pillar016_second_dfpn_ggf_talk2car.py'),
+    ]
+    assert len(files) >= 3
     for path in files:
         types = _dcn_types(load_config(path).model)
         assert types and set(types) <= {'DCNAuto', 'DCNv2Auto'}, (path, types)
