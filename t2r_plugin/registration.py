@@ -16,7 +16,8 @@ REGISTERING_MODULES: Tuple[str, ...] = (
     't2r_plugin.datasets.vod_dataset',
     't2r_plugin.datasets.talk2car_dataset',
     # TRANSFORMS: LoadTalk2RadarPoints, PromptAwareRandomFlip3D, PromptAwareGlobalRotScaleTrans,
-    # CameraFOVFilter (the package imports each module)
+    # CameraFOVFilter, LoadMultiSensorPoints, MultiSensorAugment, PackMultiSensorInputs (the
+    # package imports each module)
     't2r_plugin.datasets.transforms',
     # METRICS: Talk2RadarMetric, VoDMetric, Talk2CarMetric (the package imports each module)
     't2r_plugin.evaluation.metrics',

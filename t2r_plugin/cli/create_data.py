@@ -17,7 +17,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         '(ROOT/<sensor>/ImageSets, training/, testing/) to talk2radar_infos_{train,val,test}.pkl. '
         'Split files are read from ROOT/<sensor>/ImageSets/, else ROOT/ImageSets/; the test '
         'split from testing/ (prompts, no labels). --no-prompts: the VoD release as it is, '
-        'to vod_infos_{train,val,test}.pkl.',
+        'to vod_infos_{train,val,test}.pkl. --sensors A,B: several sensor folders of the same '
+        "frames in one set of info files (every sensor's points and calibration per sample).",
     )
     p.add_argument(
         '--root',
@@ -31,6 +32,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         choices=SENSORS,
         help='sensor folder to convert (default: the name of the folder given as --root, '
         'else radar_5frames)',
+    )
+    p.add_argument(
+        '--sensors',
+        default=None,
+        help='several sensor folders of the same frames, comma-separated (e.g. '
+        "radar_5frames,lidar): one sample per (frame, prompt) with every sensor's points and "
+        'calibration, boxes in the --reference-sensor frame (instead of --sensor)',
+    )
+    p.add_argument(
+        '--reference-sensor',
+        default=None,
+        choices=SENSORS,
+        help='with --sensors: the sensor whose frame the boxes are in (default: lidar when '
+        'converted, else the first)',
     )
     p.add_argument(
         '--out', required=True, help='folder for talk2radar_infos_{split}.pkl (vod_infos_...)'
@@ -89,6 +104,33 @@ def run(args: argparse.Namespace) -> int:
     if args.root is None:
         raise InvalidInputError('--root is required (the Talk2Radar / VoD release folder)')
 
+    if args.sensors is not None:
+        from t2r_plugin.datasets.multi_sensor_converter import create_multi_sensor_info_files
+
+        if args.sensor is not None:
+            raise InvalidInputError('give --sensor or --sensors, not both')
+        sensors = [s.strip() for s in args.sensors.split(',') if s.strip()]
+        unknown = [s for s in sensors if s not in SENSORS]
+        if unknown:
+            raise InvalidInputError(
+                f'--sensors: unknown sensor folder(s) {",".join(unknown)} (choose from '
+                f'{",".join(SENSORS)})'
+            )
+        written = create_multi_sensor_info_files(
+            args.root,
+            sensors,
+            args.out,
+            reference=args.reference_sensor,
+            manifest=args.manifest,
+            with_prompts=not args.no_prompts,
+            info_format=args.format,
+            log=print,
+        )
+        for split, path in written.items():
+            print(f'{split}: {path}')
+        return 0
+    if args.reference_sensor is not None:
+        raise InvalidInputError('--reference-sensor needs --sensors')
     written = create_info_files(
         args.root,
         sensor=args.sensor,

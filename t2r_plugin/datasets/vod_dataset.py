@@ -209,6 +209,11 @@ class VoDDataset(Det3DDataset):
             # the camera view of the pictures (meta key img_path); with the camera as a model
             # input, mmdet3d joins data_prefix['img'] itself
             info['img_path'] = osp.join(self.data_root or '', cam['img_path'])
+        if self.modality.get('use_lidar') and isinstance(info.get('sensors'), dict):
+            # a multi-sensor sample (datasets/transforms/multi_sensor.py): every sensor's path
+            # is joined as mmdet3d joins lidar_points' below
+            for entry in info['sensors'].values():
+                entry['lidar_path'] = osp.join(self.data_prefix.get('pts', ''), entry['lidar_path'])
         return super().parse_data_info(info)
 
     def parse_ann_info(self, info: dict) -> dict:

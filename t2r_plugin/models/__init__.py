@@ -7,17 +7,27 @@ import the building blocks from here, e.g. ``from t2r_plugin.models import Gated
 
 Layout, from the bottom up: ``layers/`` (deformable-sampling operators, DCN conv layers),
 ``text_encoders.py``, ``text_fusion/`` (a prompt into a BEV map: GGF and the HDP / MHCA
-baselines), ``sensor_fusion/`` (the BEV maps of several sensors into one), ``necks/`` (Deformable
-FPN, ASPP, CSP-FPN on one upsample-and-concat base), ``heads/`` (CenterPoint head without
-velocity) and ``detectors/``. T-RadarNet's data flow through these files is stated in
+baselines), ``sensor_fusion/`` (the BEV maps of several sensors into one), ``necks/``
+(Deformable FPN, ASPP, CSP-FPN on one upsample-and-concat base), ``heads/`` (CenterPoint head
+without velocity),
+``data_preprocessors/`` (several point sensors) and ``detectors/``. T-RadarNet's data flow
+through these files is stated in
 :mod:`t2r_plugin.models.detectors.text_conditioned`.
 """
 
-from .detectors import TextConditionedMixin, build_text_conditioned_detector, text_conditioned_class
+from .data_preprocessors import MultiSensorDataPreprocessor
+from .detectors import (
+    MultiSensorMixin,
+    TextConditionedMixin,
+    build_multi_sensor_detector,
+    build_text_conditioned_detector,
+    multi_sensor_class,
+    text_conditioned_class,
+)
 from .heads import CenterHeadNoVelocity
 from .layers import DCNAuto, DCNTorch, DCNv2Auto, DCNv2Torch
 from .necks import CSPFPN, ASPPNeck, DeformableFPN
-from .sensor_fusion import BaseSensorFusion
+from .sensor_fusion import BaseSensorFusion, ConcatConvSensorFusion, TextRoutedSensorFusion
 from .text_encoders import (
     BiGRUTextEncoder,
     HFTextEncoder,
@@ -48,7 +58,6 @@ __all__ = [
     'HadamardFusion',
     'CrossAttentionFusion',
     'BaseFusion',
-    'BaseSensorFusion',
     'DeformableFPN',
     'ASPPNeck',
     'CSPFPN',
@@ -57,6 +66,13 @@ __all__ = [
     'DCNv2Torch',
     'DCNAuto',
     'DCNv2Auto',
+    'BaseSensorFusion',
+    'ConcatConvSensorFusion',
+    'TextRoutedSensorFusion',
+    'MultiSensorDataPreprocessor',
+    'MultiSensorMixin',
+    'build_multi_sensor_detector',
+    'multi_sensor_class',
     'TextConditionedMixin',
     'build_text_conditioned_detector',
     'text_conditioned_class',

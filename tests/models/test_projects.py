@@ -32,8 +32,13 @@ ROT_SCALE = 'PromptAwareGlobalRotScaleTrans'
 
 
 def train_pipeline(cfg):
+    """The training transforms' types; MultiSensorAugment stands for the ones it wraps."""
     dataset = cfg.train_dataloader.dataset
-    return [t['type'] for t in (dataset.get('pipeline') or dataset.dataset.pipeline)]
+    types = []
+    for t in dataset.get('pipeline') or dataset.dataset.pipeline:
+        inner = t['transforms'] if t['type'] == 'MultiSensorAugment' else [t]
+        types += [u['type'] for u in inner]
+    return types
 
 
 pytestmark = pytest.mark.usefixtures('mmdet3d_scope')

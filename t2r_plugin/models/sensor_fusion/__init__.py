@@ -1,15 +1,19 @@
-"""Sensor fusion: one BEV map from the BEV maps of several sensors (radar + LiDAR).
+"""Sensor fusion: merging the BEV maps of several point sensors (4D radar, LiDAR) into one.
 
-A sensor-fusion module takes one BEV map per sensor, ``[(B, C_1, H, W), (B, C_2, H, W), ...]``
-(the sensors' backbones already brought to one grid), and returns one ``(B, C, H, W)`` map for
-the neck, text fusion and head. :class:`BaseSensorFusion` (``base.py``) gives the interface
-and its input checks: a new module subclasses it in a file of this folder, registers in
-mmdet3d's ``MODELS`` and implements ``fuse``; this package imports it, so that importing
-:mod:`t2r_plugin.models` registers it (CONTRIBUTING.md, "A sensor-fusion module").
+Not to be confused with ``models/text_fusion/`` (text fusion: the prompt into the BEV features).
 
-Text fusion (a prompt into one BEV map) is :mod:`t2r_plugin.models.text_fusion`.
+* ``base.py``: :class:`BaseSensorFusion`, the interface (per-sensor maps, a validity mask of
+  the present sensors, optional prompt features -> one map) and its checks;
+* ``concat_conv.py``: :class:`ConcatConvSensorFusion` (concatenation + conv, as BEVFusion's
+  ``ConvFuser``);
+* ``text_routed.py``: :class:`TextRoutedSensorFusion` (softmax sensor weights per sample from
+  the prompt and per BEV cell from the features).
+
+Importing this package registers the modules in mmdet3d's ``MODELS``.
 """
 
-from .base import BaseSensorFusion, check_sensor_maps
+from .base import BaseSensorFusion
+from .concat_conv import ConcatConvSensorFusion
+from .text_routed import TextRoutedSensorFusion
 
-__all__ = ['BaseSensorFusion', 'check_sensor_maps']
+__all__ = ['BaseSensorFusion', 'ConcatConvSensorFusion', 'TextRoutedSensorFusion']

@@ -1,100 +1,161 @@
-"""What every sensor-fusion module shares: the interface and its input checks.
+"""What every sensor-fusion module shares: per-sensor BEV maps in, one BEV map out.
 
-``forward(maps)`` takes one BEV map per sensor, in the order of ``in_channels``, each
-``(B, C_i, H, W)`` on the same grid, and returns one ``(B, out_channels, H, W)`` map.
+A sensor-fusion module merges the BEV maps of several sensors' branches (e.g. 4D radar and
+LiDAR pillars scattered to one grid) into the one map the shared backbone reads. It takes
+
+* ``feats``: a dict ``{sensor: (B, C_s, H, W)}`` (any order; the module's ``sensors`` fix
+  it) or a list / tuple in the order of ``sensors``;
+* ``valid``: an optional ``(B, S)`` bool mask, True where sample ``b`` has sensor ``s``
+  (absent, dropped, or without a point in range: False); None means every sensor is present;
+* ``text``: the prompt features (:class:`~t2r_plugin.models.text_encoders.TextFeatures`, one
+  prompt per map), used by the modules whose ``uses_text`` is True and ignored otherwise;
+
+and returns ``(B, out_channels, H, W)``. A missing sensor contributes nothing: its map is
+never read for that sample (the modules zero it or give it weight 0), so the output does not
+depend on whatever the branch produced there. :class:`BaseSensorFusion` gives the interface and
+its checks; a new module subclasses it, registers in mmdet3d's ``MODELS`` and implements
+``fuse``.
 """
 
 from __future__ import annotations
 
-from typing import List, Optional, Sequence
+from typing import List, Mapping, Optional, Sequence, Tuple, Union
 
+import torch
 from mmengine.model import BaseModule
 from torch import Tensor
 
-__all__ = ['BaseSensorFusion', 'check_sensor_maps']
+from ..text_encoders import TextFeatures
 
+#: Per-sensor BEV maps: by name, or in the module's sensor order.
+SensorFeats = Union[Mapping[str, Tensor], Sequence[Tensor]]
 
-def check_sensor_maps(name: str, maps: Sequence[Tensor], in_channels: Sequence[int]) -> None:
-    """Raise a clear ValueError unless ``maps`` are one BEV map per sensor on one grid.
-
-    Args:
-        name (str): The fusion module, for the messages.
-        maps (Sequence[Tensor]): One ``(B, C_i, H, W)`` map per sensor.
-        in_channels (Sequence[int]): The expected ``C_i`` of each sensor, in order.
-
-    Raises:
-        ValueError: Another number of maps, a map that is not 4-D, other channels than
-            configured, or maps that differ in batch size or grid (B, H, W).
-    """
-    if len(maps) != len(in_channels):
-        raise ValueError(f'{name}: expected {len(in_channels)} BEV maps, got {len(maps)}')
-    first = maps[0]
-    for i, (bev, channels) in enumerate(zip(maps, in_channels, strict=True)):
-        if bev.dim() != 4 or bev.shape[1] != channels:
-            raise ValueError(
-                f'{name}: BEV map {i} must be (B, {channels}, H, W), got {tuple(bev.shape)}'
-            )
-        if bev.shape[0] != first.shape[0] or bev.shape[2:] != first.shape[2:]:
-            raise ValueError(
-                f'{name}: BEV map {i} is {tuple(bev.shape)}, map 0 {tuple(first.shape)}: the '
-                f'sensors must share batch size and grid (B, H, W)'
-            )
+__all__ = ['BaseSensorFusion', 'SensorFeats']
 
 
 class BaseSensorFusion(BaseModule):
-    """Base of a sensor-fusion module: ``forward(maps)`` checks the inputs, then ``fuse``.
+    """Interface and input checks of the sensor-fusion modules (see the module docstring).
 
     Args:
-        in_channels (Sequence[int]): BEV channels ``C_i`` of each sensor, in input order
-            (at least two sensors).
-        out_channels (int): Channels ``C`` of the fused map.
-        init_cfg (dict, optional): mmengine init config.
-
-    Raises:
-        ValueError: Fewer than two sensors, or a channel count below 1.
+        sensors: Sensor names, in the order the module stacks them (>= 1, distinct).
+        in_channels: ``C_s`` of each sensor's BEV map (one int for all, or one per sensor).
+        out_channels: ``C`` of the fused map.
+        init_cfg: mmengine initialisation config.
     """
+
+    #: Whether ``forward`` needs the prompt features.
+    uses_text = False
 
     def __init__(
         self,
-        in_channels: Sequence[int],
+        sensors: Sequence[str],
+        in_channels: Union[int, Sequence[int]],
         out_channels: int,
         init_cfg: Optional[dict] = None,
     ) -> None:
         super().__init__(init_cfg=init_cfg)
-        in_channels = [int(c) for c in in_channels]
-        if len(in_channels) < 2 or min(in_channels) < 1 or out_channels < 1:
+        sensors = [str(s) for s in sensors]
+        if not sensors or len(set(sensors)) != len(sensors):
             raise ValueError(
-                f'{type(self).__name__}: in_channels must give two or more sensors with >= 1 '
-                f'channel and out_channels must be >= 1, got {in_channels} and {out_channels}'
+                f'{type(self).__name__}: sensors must be distinct names, got {sensors}'
             )
+        if isinstance(in_channels, int):
+            in_channels = [in_channels] * len(sensors)
+        in_channels = [int(c) for c in in_channels]
+        if len(in_channels) != len(sensors):
+            raise ValueError(
+                f'{type(self).__name__}: {len(in_channels)} in_channels for {len(sensors)} '
+                f'sensors {sensors}'
+            )
+        self.sensors = sensors
         self.in_channels = in_channels
         self.out_channels = int(out_channels)
 
-    def fuse(self, maps: List[Tensor]) -> Tensor:
-        """The fusion itself, on checked inputs (see :meth:`forward`)."""
-        raise NotImplementedError(f'{type(self).__name__} must implement fuse(maps)')
-
-    def forward(self, maps: Sequence[Tensor]) -> Tensor:
-        """Fuse the sensors' BEV maps into one.
+    def stack_inputs(
+        self, feats: SensorFeats, valid: Optional[Tensor] = None
+    ) -> Tuple[List[Tensor], Tensor]:
+        """Check the inputs and put them in the module's sensor order.
 
         Args:
-            maps (Sequence[Tensor]): One ``(B, C_i, H, W)`` map per sensor, in the order of
-                ``in_channels``.
+            feats: Per-sensor maps ``(B, C_s, H, W)`` (dict by name, or list in order).
+            valid: ``(B, S)`` bool, or None (all present).
 
         Returns:
-            Tensor: ``(B, out_channels, H, W)``.
+            The S maps in ``sensors`` order and the ``(B, S)`` bool mask.
 
         Raises:
-            ValueError: The maps do not fit ``in_channels`` or do not share one grid, or
-                ``fuse`` returned another shape.
+            ValueError: Sensors missing or unknown, wrong shapes or channels, a bad mask.
         """
-        maps = list(maps)
-        check_sensor_maps(type(self).__name__, maps, self.in_channels)
-        fused = self.fuse(maps)
-        b, _, h, w = maps[0].shape
-        if tuple(fused.shape) != (b, self.out_channels, h, w):
+        name = type(self).__name__
+        if isinstance(feats, Mapping):
+            if set(feats) != set(self.sensors):
+                raise ValueError(
+                    f'{name}: expected the BEV maps of sensors {self.sensors}, got {list(feats)}'
+                )
+            maps = [feats[s] for s in self.sensors]
+        else:
+            maps = list(feats)
+            if len(maps) != len(self.sensors):
+                raise ValueError(
+                    f'{name}: {len(maps)} BEV maps for the {len(self.sensors)} sensors '
+                    f'{self.sensors}'
+                )
+        ref = maps[0]
+        for sensor, x, channels in zip(self.sensors, maps, self.in_channels):
+            if x.dim() != 4 or x.shape[1] != channels:
+                raise ValueError(
+                    f'{name}: sensor {sensor!r} needs a BEV map (B, {channels}, H, W), got '
+                    f'{tuple(x.shape)}'
+                )
+            if x.shape[0] != ref.shape[0] or x.shape[2:] != ref.shape[2:]:
+                raise ValueError(
+                    f'{name}: the sensors need one BEV grid and batch; {self.sensors[0]!r} has '
+                    f'{tuple(ref.shape)}, {sensor!r} {tuple(x.shape)}'
+                )
+        batch = ref.shape[0]
+        if valid is None:
+            valid = torch.ones(batch, len(maps), dtype=torch.bool, device=ref.device)
+        elif valid.shape != (batch, len(maps)) or valid.dtype != torch.bool:
             raise ValueError(
-                f'{type(self).__name__}.fuse returned {tuple(fused.shape)}, expected '
-                f'{(b, self.out_channels, h, w)}'
+                f'{name}: valid must be a ({batch}, {len(maps)}) bool mask, got '
+                f'{tuple(valid.shape)} {valid.dtype}'
             )
-        return fused
+        return maps, valid.to(ref.device)
+
+    def forward(
+        self,
+        feats: SensorFeats,
+        valid: Optional[Tensor] = None,
+        text: Optional[TextFeatures] = None,
+    ) -> Tensor:
+        """Fuse the sensors' BEV maps.
+
+        Args:
+            feats: Per-sensor maps ``(B, C_s, H, W)``.
+            valid: ``(B, S)`` bool mask of the present sensors, or None (all present).
+            text: Prompt features of the B samples (required when ``uses_text``).
+
+        Returns:
+            ``(B, out_channels, H, W)``.
+        """
+        maps, valid = self.stack_inputs(feats, valid)
+        if self.uses_text:
+            if text is None:
+                raise ValueError(f'{type(self).__name__} needs the prompt features (text=...)')
+            if len(text) != maps[0].shape[0]:
+                raise ValueError(
+                    f'{type(self).__name__}: {len(text)} prompts for {maps[0].shape[0]} BEV maps'
+                )
+        return self.fuse(maps, valid, text)
+
+    def fuse(self, maps: List[Tensor], valid: Tensor, text: Optional[TextFeatures]) -> Tensor:
+        """The module's fusion of checked inputs (see ``forward``)."""
+        raise NotImplementedError
+
+    @staticmethod
+    def zero_missing(maps: List[Tensor], valid: Tensor) -> List[Tensor]:
+        """Each map with the samples that lack its sensor set to exactly 0 (NaN included)."""
+        return [
+            torch.where(valid[:, s, None, None, None], x, torch.zeros_like(x))
+            for s, x in enumerate(maps)
+        ]

@@ -1,0 +1,5 @@
+"""Data preprocessors: :class:`MultiSensorDataPreprocessor` (several point sensors)."""
+
+from .multi_sensor import MultiSensorDataPreprocessor
+
+__all__ = ['MultiSensorDataPreprocessor']
