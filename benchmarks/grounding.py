@@ -13,7 +13,10 @@ same seed, same data order), with mmengine's Runner:
   ``t2r create-data --no-prompts``), the prompt-aware augmentations replaced by mmdet3d's own
   (the detection floor of the benchmark, as ``configs/vod/*_no-text_*`` is for the real data);
 * ``hdp`` / ``mhca``: T-RadarNet with the fusion replaced by Hadamard product /
-  multi-head cross-attention (the paper's ablation, as in projects/T-RadarNet/configs/ablation).
+  multi-head cross-attention (the paper's ablation, as in projects/T-RadarNet/configs/ablation);
+* ``pgf``: T-RadarNet with Place-Gated Fusion (``t2r_plugin.demo.PGF_DEMO_CONFIG``: the fusion
+  and the frame-grouped sampler of that config; ``benchmarks/prompt_following.py`` measures
+  whether the answers follow the prompt's place, depth and motion).
 
 Each model is evaluated with ``Talk2RadarMetric`` on the held-out validation prompts (frames
 the models never saw): EAA and DCA 3D mAP (11 recall points), per prompt type (motion / depth /
@@ -54,6 +57,7 @@ FUSIONS = {
     'no-text': None,  # text-blind, trained on every object of the VoD layout (`vod_training`)
     'hdp': dict(type='HadamardFusion'),
     'mhca': dict(type='CrossAttentionFusion', num_heads=8),
+    'pgf': 'pgf',  # the shipped PGF demo config as it is
 }
 HEADLINE = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11', 'EAA/mAOS_R11', 'DCA/mAOS_R11')
 #: Training augmentations compared by ``--augment-effect``: the paper configs' flip only, and
@@ -82,11 +86,17 @@ def variant_config(
 
     ``augment`` (one of `AUGMENTS`) sets the training augmentation; None keeps the demo's.
     """
-    from t2r_plugin.demo import demo_config
+    from t2r_plugin.demo import DEMO_CONFIG, PGF_DEMO_CONFIG, demo_config
 
     fusion = FUSIONS[name]
     cfg = demo_config(
-        data_root, work_dir, iters, with_text=fusion is not None, seed=seed, val_samples=val_samples
+        data_root,
+        work_dir,
+        iters,
+        with_text=fusion is not None,
+        seed=seed,
+        val_samples=val_samples,
+        config=PGF_DEMO_CONFIG if fusion == 'pgf' else DEMO_CONFIG,
     )
     if isinstance(fusion, dict):
         cfg.model.fusion.stage = dict(fusion)
@@ -176,7 +186,9 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     parser.add_argument(
         '--val-samples', type=int, default=None, help='evaluate the first N validation prompts only'
     )
-    parser.add_argument('--variants', nargs='+', default=list(FUSIONS), choices=list(FUSIONS))
+    parser.add_argument(
+        '--variants', nargs='+', default=[n for n in FUSIONS if n != 'pgf'], choices=list(FUSIONS)
+    )
     parser.add_argument(
         '--augment-effect',
         action='store_true',

@@ -11,9 +11,14 @@ from pathlib import Path
 #: The configs shipped inside the package, as mmdet3d ships its own (``mmdet3d/.mim/configs``):
 #: a copy of the repository's ``configs/`` in a wheel, a link to it in a source checkout.
 CONFIG_ROOT = Path(__file__).resolve().parent / '.mim' / 'configs'
-#: The demo config, relative to `CONFIG_ROOT` (the repository's ``configs/``).
+#: The demo-size T-RadarNet with the paper's GGF, relative to `CONFIG_ROOT` (the repository's
+#: ``configs/``): the reproduction that ``benchmarks/grounding.py`` trains as ``t-radarnet``.
 DEMO_CONFIG = (
     'demo/t-radarnet_pillar032_second_dfpn_ggf_minilm_1xb4-cosine-400iter_talk2radar-radar5.py'
+)
+#: The same detector with Place-Gated Fusion: ``t2r demo --fusion pgf``.
+PGF_DEMO_CONFIG = (
+    'demo/t-radarnet_pillar032_second_dfpn_pgf_minilm_1xb4-cosine-400iter_talk2radar-radar5.py'
 )
 
 

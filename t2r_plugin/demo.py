@@ -3,12 +3,15 @@
 On the embedded default (no data, no network) it
 
 1. writes a synthetic Talk2Radar set (``t2r synth``) and converts it (``t2r create-data``);
-2. trains the demo-size T-RadarNet (``DEMO_CONFIG`` in the shipped configs) with mmengine's
-   Runner, and the same detector without text (its stock CenterPoint) for the same budget;
-3. evaluates both on the validation prompts with ``Talk2RadarMetric``;
+2. trains the demo-size T-RadarNet (``DEMO_CONFIG`` in the shipped configs: the paper's GGF;
+   ``fusion='pgf'``: Place-Gated Fusion, ``PGF_DEMO_CONFIG``) with mmengine's Runner, and the
+   same detector without text (its stock CenterPoint) for the same budget;
+3. evaluates both on the validation prompts with ``Talk2RadarMetric`` and with the
+   counterfactual prompt pairs of :mod:`t2r_plugin.evaluation.functional.prompt_following` (does the
+   answer move with "left" / "right", the depth band, the motion, the speed, the class?);
 4. renders pictures (camera view beside the BEV) of several validation prompts with the
-   trained T-RadarNet;
-5. prints where everything is and the EAA / DCA mAP of both models.
+   trained T-RadarNet, and one frame asked for the same class "on the left" and "on the right";
+5. prints where everything is, the EAA / DCA mAP and the contrasts of both models.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import copy
 import json
 import os
 import os.path as osp
+import re
 import time
 from typing import Dict, List, Optional
 
@@ -24,12 +28,14 @@ import mmengine
 import numpy as np
 from mmengine.config import Config, ConfigDict
 
-from t2r_plugin.config_files import DEMO_CONFIG, config_file
+from t2r_plugin.config_files import DEMO_CONFIG, PGF_DEMO_CONFIG, config_file
 
 SENSOR = 'radar_5frames'
 #: (frames, iterations, validation samples) of the two sizes; the default fits 15 minutes on
 #: 2 CPU cores, ``--quick`` about one minute.
 SIZES = {'default': (600, 400, None), 'quick': (20, 6, 12)}
+#: The config of each ``t2r demo --fusion`` choice.
+FUSION_CONFIGS = {'ggf': DEMO_CONFIG, 'pgf': PGF_DEMO_CONFIG}
 KEY_FIGURES = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11', 'EAA/mAOS_R11', 'DCA/mAOS_R11')
 
 
@@ -51,9 +57,29 @@ def demo_config(
     with_text: bool,
     seed: int = 0,
     val_samples: Optional[int] = None,
+    config: str = DEMO_CONFIG,
 ) -> Config:
-    """The demo config pointed at ``data_root`` and sized to ``iters`` iterations."""
-    cfg = Config.fromfile(str(config_file(DEMO_CONFIG)))
+    """A demo config pointed at ``data_root`` and sized to ``iters`` iterations.
+
+    Args:
+        data_root: The synthetic set.
+        work_dir: Where the run writes.
+        iters: Training iterations (the name of the config the Runner dumps says so:
+            ``...-<iters>iter_...``).
+        with_text: False: the stock detector without text (`text_blind`).
+        seed: Training seed.
+        val_samples: Validate on the first N prompts only.
+        config: The shipped config, relative to `CONFIG_ROOT` (`DEMO_CONFIG`: GGF,
+            `PGF_DEMO_CONFIG`: PGF).
+    """
+    loaded = Config.fromfile(str(config_file(config)))
+    # Name the config after what it runs (the Runner dumps it under this name).
+    name = re.sub(r'-\d+iter_', f'-{iters}iter_', osp.basename(loaded.filename))
+    cfg = Config(
+        loaded.to_dict(),
+        cfg_text=loaded.text,
+        filename=osp.join(osp.dirname(loaded.filename), name),
+    )
     info_dir = f'{SENSOR}/'
     for split, loader in (
         ('train', 'train_dataloader'),
@@ -159,17 +185,96 @@ def render_validation_pictures(
     return written
 
 
+def render_side_pair(
+    cfg: Config, checkpoint: str, data_root: str, seed: int, out_dir: str, score_thr: float = 0.3
+) -> Optional[dict]:
+    """One frame asked for the same class "on the left" and "on the right": two pictures.
+
+    The frame is the first validation frame with objects of one class on both sides; the
+    prompts are the grammar's wording; per prompt, the score-weighted share of the answers
+    that lie on the left is returned beside the pictures.
+
+    Returns:
+        ``dict(frame, prompts, pictures, left_share)``, or None when no validation frame has
+        such a pair.
+    """
+    from t2r_plugin.apis import Talk2RadarInferencer
+    from t2r_plugin.datasets.synthetic import synthesize_frame
+    from t2r_plugin.evaluation.functional.prompt_following import (
+        answer_satisfies,
+        counterfactual_prompts,
+    )
+    from t2r_plugin.visualization import render_scene
+
+    with open(osp.join(data_root, SENSOR, 'ImageSets', 'val.txt')) as f:
+        frame_ids = [line.strip() for line in f if line.strip()]
+    rng = np.random.default_rng(seed)
+    for fid in frame_ids:
+        frame = synthesize_frame(int(fid), seed=seed, sensor=SENSOR)
+        objects = [o.kinematics for o in frame.objects]
+        side = [
+            p
+            for p in counterfactual_prompts(objects, rng).prompts
+            if p.attribute == 'side' and p.wording == 'grammar'
+        ]
+        if len(side) < 2:
+            continue
+        pair = [p for p in side if p.category == side[0].category][:2]
+        inferencer = Talk2RadarInferencer(cfg, checkpoint)
+        points_file = osp.join(data_root, SENSOR, 'training', 'velodyne', f'{fid}.bin')
+        points = inferencer.load_points(points_file)
+        results = inferencer(points, [p.text for p in pair])
+        os.makedirs(out_dir, exist_ok=True)
+        names = inferencer.class_names
+        pictures, left_share = [], {}
+        for p, res in zip(pair, results):
+            gt = np.array(
+                [
+                    [*frame.objects[i].center, *frame.objects[i].size, frame.objects[i].heading]
+                    for i in p.referents
+                ]
+            ).reshape(-1, 7)
+            out = osp.join(out_dir, f'side_{fid}_{p.value}.png')
+            render_scene(
+                points,
+                p.text,
+                gt_boxes=gt,
+                gt_labels=[names.index(p.category)] * len(gt),
+                pred_boxes=np.asarray(res['bboxes_3d']).reshape(-1, 7),
+                pred_scores=res['scores_3d'],
+                pred_labels=res['labels_3d'],
+                class_names=names,
+                score_thr=score_thr,
+                out_file=out,
+            )
+            pictures.append(out)
+            scores = np.asarray(res['scores_3d'], dtype=np.float64)
+            centers = np.asarray(res['bboxes_3d'], dtype=np.float64).reshape(-1, 7)[:, :2]
+            on_left = answer_satisfies('side', 'left', centers, res['labels_3d'], objects, names)
+            left_share[p.value] = (
+                float((scores * on_left).sum() / scores.sum()) if scores.sum() > 0 else None
+            )
+        return dict(
+            frame=fid, prompts=[p.text for p in pair], pictures=pictures, left_share=left_share
+        )
+    return None
+
+
 def run_demo(
     out: str = 'outputs/demo',
     frames: Optional[int] = None,
     iters: Optional[int] = None,
     quick: bool = False,
     seed: int = 0,
+    fusion: str = 'ggf',
 ) -> dict:
     """Run the whole demo; returns (and writes to ``out/summary.json``) the summary."""
     from t2r_plugin.datasets.synthetic import generate_dataset
     from t2r_plugin.datasets.vod_converter import create_info_files
+    from t2r_plugin.evaluation.functional.prompt_following import evaluate_prompt_following
 
+    if fusion not in FUSION_CONFIGS:
+        raise ValueError(f'fusion must be one of {tuple(FUSION_CONFIGS)}, got {fusion!r}')
     start = time.time()
     default_frames, default_iters, val_samples = SIZES['quick' if quick else 'default']
     frames = frames or default_frames
@@ -186,26 +291,55 @@ def run_demo(
     for phase, (name, with_text) in enumerate((('t-radarnet', True), ('text-blind', False)), 2):
         # the runner logs its own ETA every logger interval
         print(f'[t2r demo] {phase}/4 training {name} for {iters} iterations', flush=True)
-        cfg = demo_config(data_root, osp.join(out, name), iters, with_text, seed, val_samples)
+        cfg = demo_config(
+            data_root,
+            osp.join(out, name),
+            iters,
+            with_text,
+            seed,
+            val_samples,
+            FUSION_CONFIGS[fusion],
+        )
         metrics = train_and_evaluate(cfg)
+        checkpoint = osp.join(out, name, f'iter_{iters}.pth')
+        print(f'[t2r demo] {name}: counterfactual prompt pairs on the val frames', flush=True)
+        following = evaluate_prompt_following(
+            cfg, checkpoint, data_root, seed, SENSOR, max_frames=val_samples
+        )
         runs[name] = dict(
-            config=cfg, metrics=metrics, checkpoint=osp.join(out, name, f'iter_{iters}.pth')
+            config=cfg,
+            config_file=osp.join(out, name, osp.basename(cfg.filename)),
+            metrics=metrics,
+            checkpoint=checkpoint,
+            prompt_following=following,
         )
 
     print('[t2r demo] 4/4 rendering pictures of validation prompts', flush=True)
+    model = runs['t-radarnet']
     pictures = render_validation_pictures(
-        runs['t-radarnet']['config'], runs['t-radarnet']['checkpoint'], osp.join(out, 'pictures')
+        model['config'], model['checkpoint'], osp.join(out, 'pictures')
+    )
+    side_pair = render_side_pair(
+        model['config'], model['checkpoint'], data_root, seed, osp.join(out, 'pictures')
     )
     summary = dict(
         out=out,
         data_root=data_root,
         frames=frames,
         iterations=iters,
+        fusion=fusion,
         prompts=synth.get('prompts'),
         seconds=round(time.time() - start, 1),
         pictures=pictures,
+        side_pair=side_pair,
         models={
-            name: dict(checkpoint=run['checkpoint'], metrics=run['metrics'])
+            name: dict(
+                config=run['config_file'],
+                checkpoint=run['checkpoint'],
+                metrics=run['metrics'],
+                prompt_following=run['prompt_following']['summary'],
+                prompt_following_frames=run['prompt_following']['frames'],
+            )
             for name, run in runs.items()
         },
     )
@@ -236,12 +370,34 @@ def format_summary(summary: dict) -> str:
     for model in summary['models'].values():
         lines.append(f'  checkpoint   {model["checkpoint"]}')
     lines += ['', '  validation (3D AP, 11 recall points)   EAA mAP  DCA mAP  EAA mAOS DCA mAOS']
+    labels = {
+        't-radarnet': f'T-RadarNet ({summary.get("fusion", "ggf").upper()}, with the prompt)',
+        'text-blind': 'same detector without text',
+    }
     for name, model in summary['models'].items():
         figures = ' '.join(_figure(model['metrics'], k) for k in KEY_FIGURES)
-        label = (
-            'T-RadarNet (GGF, with the prompt)'
-            if name == 't-radarnet'
-            else 'same detector without text'
+        lines.append(f'  {labels.get(name, name):<38} {figures}')
+    following = {
+        labels.get(name, name): model['prompt_following']
+        for name, model in summary['models'].items()
+        if 'prompt_following' in model
+    }
+    if following:
+        from t2r_plugin.evaluation.functional.prompt_following import format_contrasts
+
+        for wording in ('grammar', 'paraphrase'):
+            lines += ['', '  counterfactual prompt pairs: contrast / referent AP']
+            lines += ['  ' + line for line in format_contrasts(following, wording)]
+    pair = summary.get('side_pair')
+    if pair:
+        shares = ', '.join(
+            f'"{text}": {share:.2f}' if share is not None else f'"{text}": no answer'
+            for text, share in zip(pair['prompts'], pair['left_share'].values())
         )
-        lines.append(f'  {label:<38} {figures}')
+        lines += [
+            '',
+            f'  left / right pair (frame {pair["frame"]}), share of the answer on the left: '
+            f'{shares}',
+        ]
+        lines += [f'  picture      {p}' for p in pair['pictures']]
     return '\n'.join(lines)

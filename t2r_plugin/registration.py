@@ -19,6 +19,8 @@ REGISTERING_MODULES: Tuple[str, ...] = (
     # CameraFOVFilter, LoadMultiSensorPoints, MultiSensorAugment, PackMultiSensorInputs (the
     # package imports each module)
     't2r_plugin.datasets.transforms',
+    # DATA_SAMPLERS: FrameGroupedSampler
+    't2r_plugin.datasets.samplers',
     # METRICS: Talk2RadarMetric, VoDMetric, Talk2CarMetric (the package imports each module)
     't2r_plugin.evaluation.metrics',
     # MODELS: text encoders, text and sensor fusion modules, necks, heads, detectors (the

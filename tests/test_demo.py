@@ -7,7 +7,7 @@ import pytest
 
 from t2r_plugin.apis import Talk2RadarInferencer
 from t2r_plugin.cli import main
-from t2r_plugin.demo import DEMO_CONFIG, demo_config, text_blind
+from t2r_plugin.demo import demo_config, text_blind
 
 pytestmark = pytest.mark.slow
 
@@ -29,6 +29,12 @@ def test_demo_writes_checkpoints_metrics_and_pictures(demo_out):
             value = metrics[f'Talk2Radar/{area}/mAP_3d_R11']
             assert 0.0 <= value <= 100.0
     assert len(summary['pictures']) >= 2
+    for model in summary['models'].values():  # the counterfactual contrasts beside the mAP
+        figures = model['prompt_following']
+        assert set(figures) == {'grammar', 'paraphrase'}
+        assert {'side', 'depth', 'motion', 'speed', 'class'} == set(figures['grammar'])
+    blind = summary['models']['text-blind']['prompt_following']['grammar']
+    assert all(f['contrast'] == 0 or f['contrast'] != f['contrast'] for f in blind.values())
     for png in summary['pictures']:
         with open(png, 'rb') as f:
             assert f.read(8) == b'\x89PNG\r\n\x1a\n'
@@ -37,8 +43,12 @@ def test_demo_writes_checkpoints_metrics_and_pictures(demo_out):
 def test_inferencer_answers_prompts_with_the_demo_checkpoint(demo_out, tmp_path):
     summary = json.loads((demo_out / 'summary.json').read_text())
     ckpt = summary['models']['t-radarnet']['checkpoint']
-    cfg_file = os.path.join(os.path.dirname(ckpt), os.path.basename(DEMO_CONFIG))
-    assert os.path.isfile(cfg_file)  # the Runner's dump of the config it trained
+    cfg_file = summary['models']['t-radarnet']['config']
+    # the Runner's dump of the config it trained, named after what it ran
+    assert os.path.isfile(cfg_file) and cfg_file.endswith(
+        '_ggf_minilm_1xb4-cosine-6iter_talk2radar-radar5.py'
+    )
+    assert os.path.dirname(cfg_file) == os.path.dirname(ckpt)
     data_root = summary['data_root']
     velodyne = os.path.join(data_root, 'radar_5frames', 'training', 'velodyne')
     points = os.path.join(velodyne, sorted(os.listdir(velodyne))[0])

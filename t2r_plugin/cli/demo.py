@@ -18,6 +18,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--iters', type=int, default=None, help='training iterations per model')
     p.add_argument('--quick', action='store_true', help='smoke run of about a minute')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument(
+        '--fusion',
+        choices=('ggf', 'pgf'),
+        default='ggf',
+        help="T-RadarNet's text fusion: the paper's GGF or Place-Gated Fusion (issue 26)",
+    )
     p.set_defaults(func=run)
 
 
@@ -26,5 +32,12 @@ def run(args: argparse.Namespace) -> int:
     load_stack()
     from t2r_plugin.demo import run_demo
 
-    run_demo(args.out, frames=args.frames, iters=args.iters, quick=args.quick, seed=args.seed)
+    run_demo(
+        args.out,
+        frames=args.frames,
+        iters=args.iters,
+        quick=args.quick,
+        seed=args.seed,
+        fusion=args.fusion,
+    )
     return 0

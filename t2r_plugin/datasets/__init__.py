@@ -28,6 +28,7 @@ _EXPORTS: Dict[str, str] = {
     'LoadTalk2RadarPoints': _TRANSFORMS,
     'PromptAwareRandomFlip3D': _TRANSFORMS,
     'PromptAwareGlobalRotScaleTrans': _TRANSFORMS,
+    'FrameGroupedSampler': 't2r_plugin.datasets.samplers',
     'create_info_files': 't2r_plugin.datasets.vod_converter',
     'convert_split': 't2r_plugin.datasets.vod_converter',
     'read_manifest': 't2r_plugin.datasets.vod_converter',

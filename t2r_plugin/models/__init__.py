@@ -6,8 +6,8 @@ layers live). Custom detectors
 import the building blocks from here, e.g. ``from t2r_plugin.models import GatedGraphFusion``.
 
 Layout, from the bottom up: ``layers/`` (deformable-sampling operators, DCN conv layers),
-``text_encoders.py``, ``text_fusion/`` (a prompt into a BEV map: GGF and the HDP / MHCA
-baselines), ``sensor_fusion/`` (the BEV maps of several sensors into one), ``necks/``
+``text_encoders.py``, ``text_fusion/`` (a prompt into a BEV map: GGF, the HDP / MHCA
+baselines and PGF), ``sensor_fusion/`` (the BEV maps of several sensors into one), ``necks/``
 (Deformable FPN, ASPP, CSP-FPN on one upsample-and-concat base), ``heads/`` (CenterPoint head
 without velocity),
 ``data_preprocessors/`` (several point sensors) and ``detectors/``. T-RadarNet's data flow
@@ -42,6 +42,7 @@ from .text_fusion import (
     GatedGraphFusion,
     HadamardFusion,
     MultiStageFusion,
+    PlaceGatedFusion,
     max_relative_aggregate,
 )
 
@@ -57,6 +58,8 @@ __all__ = [
     'MultiStageFusion',
     'HadamardFusion',
     'CrossAttentionFusion',
+    'PlaceGatedFusion',
+    'PlaceGatedFusion',
     'BaseFusion',
     'DeformableFPN',
     'ASPPNeck',

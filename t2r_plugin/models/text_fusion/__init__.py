@@ -5,9 +5,12 @@
 * ``graph.py``: :func:`max_relative_aggregate`, GGF's O(HW) Max-Relative aggregation;
 * ``ggf.py``: :class:`GatedGraphFusion` and :class:`MultiStageFusion` (one fusion per stage);
 * ``hadamard.py``: :class:`HadamardFusion` (HDP); ``cross_attention.py``:
-  :class:`CrossAttentionFusion` (MHCA).
+  :class:`CrossAttentionFusion` (MHCA);
+* ``place.py``: :class:`PlaceGatedFusion` (PGF): GGF's graph features gated per BEV cell by
+  prompt-predicted place (cell position) and content priors, so "left", "25 to 40 m" and
+  "approaching" can act where they mean something.
 
-Importing this package registers the four modules in mmdet3d's ``MODELS``.
+Importing this package registers the five modules in mmdet3d's ``MODELS``.
 """
 
 from .base import BaseFusion, pool_text
@@ -15,6 +18,7 @@ from .cross_attention import CrossAttentionFusion
 from .ggf import GatedGraphFusion, MultiStageFusion
 from .graph import max_relative_aggregate
 from .hadamard import HadamardFusion
+from .place import PlaceGatedFusion, bev_position_encoding
 
 __all__ = [
     'max_relative_aggregate',
@@ -22,6 +26,8 @@ __all__ = [
     'MultiStageFusion',
     'HadamardFusion',
     'CrossAttentionFusion',
+    'PlaceGatedFusion',
+    'bev_position_encoding',
     'BaseFusion',
     'pool_text',
 ]

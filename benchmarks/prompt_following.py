@@ -1,0 +1,302 @@
+"""Counterfactual prompt following: does the answer move when the prompt's place, depth, motion,
+speed or class changes? GGF vs Place-Gated Fusion (PGF) vs HDP / MHCA, same budget.
+
+Writes a synthetic Talk2Radar set (as ``grounding.py``: 60 / 15 / 25 % train / val / test
+frames, 3 prompts each), trains every variant for ``--iters`` iterations (batch 4, same seed)
+with mmengine's Runner, evaluates it with ``Talk2RadarMetric`` (EAA / DCA 3D mAP on the val
+prompts), then asks the first ``--val-frames`` validation frames counterfactual prompt pairs
+(:mod:`t2r_plugin.evaluation.functional.prompt_following`): the same class on the left / on
+the right,
+5-15 m / 25-40 m ahead, approaching / moving away / crossing / stationary, slower than 1 m/s /
+faster than 3 m/s, and one class / another, in the grammar's wording and in a paraphrase set
+the generator never writes. Per attribute: the contrast (score-weighted share of answers with
+the asked value under the prompt asking for it, minus under the opposite prompt, pooled over
+frames; 0 text-blind, 1 perfect) and the referent-level AP of the attribute's prompts.
+
+Cost: the training step (batch 4 of the training set, forward + backward) and the inference of
+one frame with 8 prompts (``predict_prompts``), every variant timed in turns, median of
+``--reps`` rounds.
+
+Variants: ``ggf`` (the demo-size T-RadarNet, the paper's GGF), ``pgf`` (the same detector with
+``PlaceGatedFusion``: the shipped ``configs/demo/*_pgf_*`` config), ``pgf-grouped`` (PGF trained
+with ``FrameGroupedSampler``: the prompts of a frame one after another), ``hdp`` / ``mhca`` (GGF
+replaced by HDP / MHCA), ``text-blind``.
+
+    python benchmarks/prompt_following.py                               # demo size: 600 frames,
+                                                                        # 400 iterations
+    python benchmarks/prompt_following.py --frames 3334 --iters 1000    # grounding.py's budget
+    python benchmarks/prompt_following.py --frames 40 --iters 4 --val-frames 4   # smoke size
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import os.path as osp
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Dict, List, Optional
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import (  # noqa: E402
+    SENSOR,
+    machine_info,
+    make_synthetic_set,
+    medians,
+    stack_versions,
+    time_interleaved,
+    write_json,
+)
+
+#: variant -> (shipped config, fusion stage override, FrameGroupedSampler instead of the default)
+VARIANTS = {
+    'ggf': ('ggf', None, False),
+    'pgf': ('pgf', None, False),
+    'pgf-grouped': ('pgf', None, True),
+    'hdp': ('ggf', dict(type='HadamardFusion'), False),
+    'mhca': ('ggf', dict(type='CrossAttentionFusion', num_heads=8), False),
+    'text-blind': ('ggf', 'text-blind', False),
+}
+HEADLINE = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11')
+METRIC_PREFIX = 'Talk2Radar/'
+
+
+def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: int, val_samples):
+    """The demo config of a variant, trained for ``iters`` iterations."""
+    from t2r_plugin.demo import DEMO_CONFIG, PGF_DEMO_CONFIG, demo_config
+
+    base, stage, grouped = VARIANTS[name]
+    cfg = demo_config(
+        data_root,
+        work_dir,
+        iters,
+        with_text=stage != 'text-blind',
+        seed=seed,
+        val_samples=val_samples,
+        config=PGF_DEMO_CONFIG if base == 'pgf' else DEMO_CONFIG,
+    )
+    if isinstance(stage, dict):
+        cfg.model.fusion.stage = dict(stage)
+    if grouped:
+        cfg.train_dataloader.sampler = dict(type='FrameGroupedSampler', shuffle=True)
+    cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
+    return cfg
+
+
+def time_variants(cfgs: Dict[str, object], data_root: str, reps: int) -> Dict[str, Dict]:
+    """Training-step and 8-prompt inference seconds of every trained variant, in turns."""
+    import torch
+    from mmengine.registry import init_default_scope
+
+    from common import build_split, collate
+    from t2r_plugin.apis import Talk2RadarInferencer
+
+    init_default_scope('mmdet3d')
+    any_cfg = next(iter(cfgs.values()))[0]
+    train_set = build_split(any_cfg, data_root, 'train', 'train_dataloader')
+    batch = collate(train_set, [0, 1, 2, 3])
+    val_dir = osp.join(data_root, SENSOR, 'ImageSets', 'val.txt')
+    with open(val_dir) as f:
+        fid = f.readline().strip()
+    points = osp.join(data_root, SENSOR, 'training', 'velodyne', f'{fid}.bin')
+    prompts = [
+        'the car on the left',
+        'the cars on the right',
+        'the pedestrian approaching us',
+        'the cyclists moving away from us',
+        'the car between 5 and 15 m away',
+        'the cars farther than 25 m',
+        'all the pedestrians',
+        'the cyclist crossing the road',
+    ]
+    train_calls, infer_calls = {}, {}
+    for name, (cfg, ckpt) in cfgs.items():
+        inferencer = Talk2RadarInferencer(cfg, ckpt)
+        model = inferencer.model
+        data = dict(batch)
+
+        def step(model=model, data=data):
+            model.train()
+            batch_data = model.data_preprocessor(data, True)
+            losses = model.loss(batch_data['inputs'], batch_data['data_samples'])
+            total = sum(v.sum() for k, v in losses.items() if 'loss' in k)
+            total.backward()
+            model.zero_grad(set_to_none=True)
+            model.eval()
+
+        def infer(inferencer=inferencer):
+            with torch.no_grad():
+                inferencer(points, prompts)
+
+        train_calls[name] = step
+        infer_calls[name] = infer
+    train = medians(time_interleaved(train_calls, 'cpu', reps))
+    infer = medians(time_interleaved(infer_calls, 'cpu', reps))
+    return {n: dict(train_step_s=train[n], infer_8_prompts_s=infer[n]) for n in cfgs}
+
+
+def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--frames', type=int, default=600, help='synthetic frames (60 %% train)')
+    parser.add_argument('--iters', type=int, default=400, help='training iterations, batch 4')
+    parser.add_argument(
+        '--variants', nargs='+', default=['ggf', 'pgf'], choices=list(VARIANTS), help='models'
+    )
+    parser.add_argument(
+        '--val-frames',
+        type=int,
+        default=None,
+        help='counterfactual pairs on the first N val frames',
+    )
+    parser.add_argument(
+        '--val-samples', type=int, default=None, help='mAP on the first N val prompts only'
+    )
+    parser.add_argument('--reps', type=int, default=5, help='timing rounds')
+    parser.add_argument('--seed', type=int, default=0, help='data and model seed')
+    parser.add_argument('--work-dir', default=None, help='keep data and checkpoints here')
+    parser.add_argument(
+        '--reuse',
+        action='store_true',
+        help='with --work-dir: evaluate the checkpoints (and mAP) of an earlier run there',
+    )
+    parser.add_argument('--out', type=Path, default=None, help='results folder')
+    parser.add_argument(
+        '--name', default=None, help='JSON name (default prompt_following_<frames>f_<iters>it)'
+    )
+    args = parser.parse_args(argv)
+    os.environ['CUDA_VISIBLE_DEVICES'] = ''  # CPU figures (the timings compare on one device)
+    from t2r_plugin.demo import train_and_evaluate
+    from t2r_plugin.evaluation.functional.prompt_following import (
+        ATTRIBUTES,
+        WORDINGS,
+        evaluate_prompt_following,
+        format_contrasts,
+    )
+    from t2r_plugin.io.outputs import atomic_write_json
+
+    start = time.time()
+    tmp = None
+    if args.work_dir is None:
+        tmp = tempfile.TemporaryDirectory()
+        work = tmp.name
+    else:
+        work = osp.abspath(args.work_dir)
+    data_root = osp.join(work, 'data')
+    t0 = time.time()
+    summary = make_synthetic_set(data_root, args.frames, seed=args.seed)
+    data_seconds = time.time() - t0
+    print(
+        f'[prompt-following] {args.frames} frames ({summary["splits"]}), '
+        f'{summary["prompts"]} prompts in {data_seconds:.0f} s',
+        flush=True,
+    )
+    figures: Dict[str, Dict] = {}
+    following: Dict[str, Dict] = {}
+    seconds: Dict[str, float] = {}
+    trained: Dict[str, tuple] = {}
+    for name in args.variants:
+        t0 = time.time()
+        work_dir = osp.join(work, name)
+        cfg = variant_config(name, data_root, work_dir, args.iters, args.seed, args.val_samples)
+        ckpt = osp.join(work_dir, f'iter_{args.iters}.pth')
+        saved = osp.join(work_dir, 'val_metrics.json')
+        if args.reuse and osp.isfile(ckpt) and osp.isfile(saved):
+            print(f'[prompt-following] {name}: reusing {ckpt}', flush=True)
+            with open(saved) as f:
+                metrics = json.load(f)
+        else:
+            print(f'[prompt-following] training {name} for {args.iters} iterations', flush=True)
+            metrics = train_and_evaluate(cfg)
+            atomic_write_json(saved, metrics)
+        figures[name] = {
+            k[len(METRIC_PREFIX) :] if k.startswith(METRIC_PREFIX) else k: v
+            for k, v in metrics.items()
+        }
+        trained[name] = (cfg, ckpt)
+        res = evaluate_prompt_following(
+            cfg, ckpt, data_root, args.seed, SENSOR, max_frames=args.val_frames
+        )
+        following[name] = res
+        seconds[name] = time.time() - t0
+        print(
+            f'[prompt-following] {name}: {res["prompts"]} counterfactual prompts on '
+            f'{res["frames"]} frames, {seconds[name]:.0f} s',
+            flush=True,
+        )
+        for wording in WORDINGS:
+            print('\n'.join(format_contrasts({name: res['summary']}, wording)), flush=True)
+    print('[prompt-following] timing the trained models in turns', flush=True)
+    cost = time_variants(trained, data_root, args.reps)
+    if tmp is not None:
+        tmp.cleanup()
+
+    summaries = {n: r['summary'] for n, r in following.items()}
+    print(
+        f'\nCounterfactual prompt following, {args.frames} frames, {args.iters} iterations x '
+        f'batch 4, {following[args.variants[0]]["frames"]} val frames (contrast: 0 text-blind, '
+        '1 perfect; AP: referent-level, BEV centre within 2 m)'
+    )
+    for wording in WORDINGS:
+        print('\n'.join(format_contrasts(summaries, wording)))
+        print()
+    col = max(14, *(len(n) + 2 for n in args.variants))
+    print(f'{"":<26}' + ''.join(f'{n:>{col}}' for n in args.variants))
+    for key in HEADLINE:
+        print(f'{key:<26}' + ''.join(f'{figures[n].get(key, math.nan):>{col}.2f}' for n in figures))
+    for key, label in (
+        ('train_step_s', 'train step (s, batch 4)'),
+        ('infer_8_prompts_s', 'infer 8 prompts (s)'),
+    ):
+        print(f'{label:<26}' + ''.join(f'{cost[n][key]:>{col}.3f}' for n in args.variants))
+    base = 'ggf' if 'ggf' in cost else None
+    if base:
+        for key, label in (
+            ('train_step_s', 'train step / GGF'),
+            ('infer_8_prompts_s', 'inference / GGF'),
+        ):
+            print(
+                f'{label:<26}'
+                + ''.join(f'{cost[n][key] / cost[base][key]:>{col}.2f}' for n in args.variants)
+            )
+    total = time.time() - start
+    print(
+        f'total {total:.0f} s (data {data_seconds:.0f} s; '
+        + ', '.join(f'{n} {s:.0f} s' for n, s in seconds.items())
+        + ')'
+    )
+    result = dict(
+        benchmark='prompt_following',
+        machine=machine_info('cpu'),
+        versions=stack_versions(),
+        settings=dict(
+            frames=args.frames,
+            iters=args.iters,
+            batch=4,
+            seed=args.seed,
+            val_frames=args.val_frames,
+            val_samples=args.val_samples,
+            variants=args.variants,
+            attributes=list(ATTRIBUTES),
+            timing_reps=args.reps,
+        ),
+        data=summary,
+        map=figures,
+        prompt_following=summaries,
+        counterfactual_prompts={n: r['prompts'] for n, r in following.items()},
+        cost=cost,
+        seconds=dict(total=total, data=data_seconds, per_variant=seconds),
+    )
+    path = write_json(
+        args.name or f'prompt_following_{args.frames}f_{args.iters}it', result, args.out
+    )
+    print(f'wrote {path}')
+    return result
+
+
+if __name__ == '__main__':
+    main()
