@@ -12,7 +12,7 @@ import math
 import os
 import unicodedata
 import warnings
-from typing import Dict, List, Optional, Sequence, Union
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import torch
@@ -32,7 +32,12 @@ from t2r_plugin.io.kitti import (
     calib_to_matrices,
     read_calib,
 )
-from t2r_plugin.io.vod_release import VOD_IMAGE_SHAPE, points_from_bytes, sensor_num_features
+from t2r_plugin.io.vod_release import (
+    VOD_IMAGE_SHAPE,
+    points_from_bytes,
+    read_image_shape,
+    sensor_num_features,
+)
 
 #: Typographic characters mapped to their ASCII form before tokenizing.
 _ASCII_FORMS = {
@@ -216,6 +221,53 @@ def read_points_for(cfg: Config, points: PointsInput) -> np.ndarray:
     return cloud
 
 
+#: Test-pipeline transforms that read the frame's calibration and image size (``images``).
+CALIBRATED_TRANSFORMS = ('CameraFOVFilter',)
+
+
+def needs_calibration(cfg: Config) -> List[str]:
+    """The transforms of a config's test pipeline that need the frame's calibration.
+
+    Returns:
+        Their type names (empty: the points alone are enough).
+    """
+    try:
+        pipeline = cfg.test_dataloader.dataset.pipeline
+    except (AttributeError, KeyError, TypeError):
+        return []
+    return [t['type'] for t in pipeline if t.get('type') in CALIBRATED_TRANSFORMS]
+
+
+def takes_prompts(cfg: Config) -> bool:
+    """Whether a config's detector answers prompts, read from its class (no model is built).
+
+    False for a text-blind detector such as mmdet3d's PointPillars of configs/vod/.
+    """
+    from mmdet3d.registry import MODELS as registry
+
+    model_type = cfg.get('model', {}).get('type')
+    with registry.switch_scope_and_registry(cfg.get('default_scope', 'mmdet3d')) as models:
+        cls = models.get(model_type) if isinstance(model_type, str) else model_type
+    if not isinstance(cls, type):
+        # an unknown type (the build says so) or a builder function such as
+        # TextConditioned3DDetector's, whose product is known once built: a prompt is asked for
+        return True
+    return hasattr(cls, 'predict_prompts')
+
+
+def image_shape_of(image: Union[str, os.PathLike, np.ndarray, None]) -> Tuple[int, int]:
+    """(height, width) of the frame's camera image (px).
+
+    That of ``image`` (a file, read from its header, or an (H, W, 3) array), else VoD's image
+    size, 1216 x 1936.
+    """
+    if image is None:
+        return VOD_IMAGE_SHAPE
+    if isinstance(image, (str, os.PathLike)):
+        return read_image_shape(str(image))
+    return tuple(int(v) for v in np.shape(image)[:2])
+
+
 class Talk2RadarInferencer:
     """Answer prompts on single frames with a trained Talk2Radar model.
 
@@ -286,6 +338,9 @@ class Talk2RadarInferencer:
             )
         self.loader = Compose(pipeline[:1]).transforms[0]
         self.pipeline = Compose(pipeline[1:])
+        self.needs_calibration = needs_calibration(cfg)
+        #: Whether the model answers prompts (False: a text-blind detector, prompts optional).
+        self.takes_prompts = hasattr(self.model, 'predict_prompts')
         self.file_features = sensor_num_features(cfg.get('sensor', 'radar_5frames'))
         text_encoder = getattr(self.model, 'text_encoder', None)
         self.max_tokens = getattr(text_encoder, 'max_length', None)
@@ -300,11 +355,17 @@ class Talk2RadarInferencer:
         """
         return read_points_for(self.cfg, points)
 
-    def check_prompts(self, prompts: Union[str, Sequence[str]]) -> List[str]:
-        """Normalise prompts; warn about those the text encoder truncates."""
-        prompts = [prompts] if isinstance(prompts, str) else list(prompts)
+    def check_prompts(self, prompts: Union[str, Sequence[str], None]) -> List[Optional[str]]:
+        """Normalise prompts; warn about those the text encoder truncates.
+
+        A text-blind detector may be given none: ``[None]``, one answer without a prompt.
+        """
+        prompts = [] if prompts is None else [prompts] if isinstance(prompts, str) else prompts
+        prompts = list(prompts)
         if not prompts:
-            raise ValueError('no prompt given')
+            if not self.takes_prompts:
+                return [None]
+            raise ValueError('no prompt given (this model answers prompts)')
         prompts = [normalize_prompt(p, i) for i, p in enumerate(prompts)]
         if self._tokenizer is not None and self.max_tokens:
             for i, p in enumerate(prompts):
@@ -317,7 +378,9 @@ class Talk2RadarInferencer:
                     )
         return prompts
 
-    def _frame_data(self, points: np.ndarray, calib: Optional[dict]) -> dict:
+    def _frame_data(
+        self, points: np.ndarray, calib: Optional[dict], image_shape: Tuple[int, int]
+    ) -> dict:
         cols, names = self.loader._columns(
             list(self.loader.feature_names or _default_names(points.shape[1])), '<points>'
         )
@@ -333,7 +396,16 @@ class Talk2RadarInferencer:
             num_pts_feats=points.shape[1],
         )
         if calib is not None:
-            results.update({k: v.tolist() for k, v in calib.items()})
+            # what a dataset sample holds (VoDDataset.parse_data_info): the matrices, and per
+            # camera of the pipeline the matrices and the image size
+            matrices = {k: v.tolist() for k, v in calib.items()}
+            results.update(matrices)
+            height, width = image_shape
+            cams = {t.cam for t in self.pipeline.transforms if hasattr(t, 'cam')} | {'CAM2'}
+            results['images'] = {
+                cam: dict(matrices, img_path=None, height=height, width=width)
+                for cam in sorted(cams)
+            }
         packed = self.pipeline(results)
         return dict(
             inputs=dict(points=[packed['inputs']['points'].to(self.device)]),
@@ -345,31 +417,49 @@ class Talk2RadarInferencer:
     def __call__(
         self,
         points: PointsInput,
-        prompts: Union[str, Sequence[str]],
+        prompts: Union[str, Sequence[str], None] = None,
         calib: Union[str, dict, None] = None,
         score_thr: float = 0.0,
         return_datasamples: bool = False,
+        image: Union[str, os.PathLike, np.ndarray, None] = None,
     ) -> List[Dict]:
         """Detect the objects each prompt refers to.
 
         Args:
             points: A point ``.bin`` file of the config's sensor, or an (N, F) array.
-            prompts: One prompt or a list of K prompts.
+            prompts: One prompt or a list of K prompts; None for a text-blind detector
+                (:attr:`takes_prompts` False): one result, ``prompt`` None.
             calib: KITTI calibration file (or the dict of ``read_calib``) of the frame; when
-                given, results also hold KITTI camera-frame label lines.
+                given, results also hold KITTI camera-frame label lines. Needed by a test
+                pipeline with ``CameraFOVFilter`` (the VoD configs): it reaches every
+                transform as a dataset sample holds it (``images.CAM2``).
             score_thr: Boxes below this score are dropped.
             return_datasamples: Also return the raw ``Det3DDataSample`` of each prompt.
+            image: The frame's camera image (file or (H, W, 3) array): only its size (px) is
+                used, for the camera field of view and the image boxes of ``kitti_lines``;
+                without it, VoD's image size (1216 x 1936).
 
         Returns:
             One dict per prompt: ``prompt``, ``bboxes_3d`` ((N, 7) sensor frame: x, y, z of
             the bottom centre, l, w, h in m, yaw in rad), ``scores_3d`` (N,), ``labels_3d``
             (N,), ``label_names`` (N,), and with ``calib`` ``kitti_lines`` (camera frame).
+
+        Raises:
+            ValueError: No prompt for a model that answers prompts; no ``calib`` for a
+                pipeline that needs it.
         """
         score_thr = check_score_thr(score_thr)
         prompts = self.check_prompts(prompts)
+        if calib is None and self.needs_calibration:
+            raise ValueError(
+                f'the test pipeline of {self.cfg.filename or "the config"} has '
+                f"{', '.join(self.needs_calibration)}, which needs the frame's calibration: "
+                'give calib (t2r infer --calib FILE)'
+            )
+        shape = image_shape_of(image)
         cloud = self.load_points(points)
         matrices = self._calib_matrices(calib)
-        data = self._frame_data(cloud, matrices)
+        data = self._frame_data(cloud, matrices, shape)
         if len(data['inputs']['points'][0]) == 0:
             name = points if isinstance(points, (str, os.PathLike)) else '<points array>'
             warnings.warn(
@@ -378,17 +468,17 @@ class Talk2RadarInferencer:
                 stacklevel=2,
             )
             return [self._empty_result(p, matrices, return_datasamples) for p in prompts]
-        if hasattr(self.model, 'predict_prompts'):
+        if self.takes_prompts:
             samples = self.model.predict_prompts(data, prompts)
         else:  # a text-blind detector: the same answer for every prompt
             sample = self.model.test_step(data)[0]
             samples = []
             for p in prompts:
                 s = sample.clone()
-                s.set_metainfo(dict(prompt=p))
+                s.set_metainfo(dict(prompt=p or ''))
                 samples.append(s)
         return [
-            self._result(s, p, score_thr, matrices, return_datasamples)
+            self._result(s, p, score_thr, matrices, return_datasamples, shape)
             for s, p in zip(samples, prompts)
         ]
 
@@ -399,6 +489,7 @@ class Talk2RadarInferencer:
         score_thr: float,
         matrices: Optional[dict],
         return_datasample: bool,
+        image_shape: Tuple[int, int] = VOD_IMAGE_SHAPE,
     ) -> Dict:
         pred = sample.pred_instances_3d
         keep = pred.scores_3d >= score_thr
@@ -425,7 +516,7 @@ class Talk2RadarInferencer:
                 self.class_names,
                 matrices['lidar2cam'],
                 matrices['cam2img'],
-                VOD_IMAGE_SHAPE,
+                image_shape,
             )
             out['kitti_lines'] = annotation_lines(anno)
         if return_datasample:
@@ -455,24 +546,28 @@ class Talk2RadarInferencer:
         image: Union[str, os.PathLike, np.ndarray, None] = None,
         calib: Union[str, dict, None] = None,
         label_top_k: int = 5,
+        objects: Optional[Dict] = None,
     ) -> List[np.ndarray]:
         """Pictures of the results: the camera view beside the BEV, one per prompt.
 
         Args:
             points: The frame's point file or (N, F) array (as given to the call).
             results: What the call returned (one dict per prompt); a result may add
-                ``gt_bboxes_3d`` / ``gt_labels_3d`` to draw ground truth.
+                ``gt_bboxes_3d`` / ``gt_labels_3d``: its ground truth (a prompt's referents).
             out_files: One PNG path per result (written atomically), or None.
             image: The frame's ``image_2`` (file or (H, W, 3) uint8 RGB); without it the
                 pictures are the BEV alone.
             calib: The frame's KITTI calibration (file or ``read_calib`` dict), needed with
                 ``image``.
             label_top_k: Texts for the best ``label_top_k`` boxes of each prompt.
+            objects: Other objects of the frame, drawn apart from the ground truth in every
+                picture (grey, dotted): ``bboxes_3d`` (J, 7) and ``labels_3d`` (J,), e.g. a
+                label file's objects, of which the prompts' referents are not known.
 
         Returns:
             The (H, W, 3) uint8 RGB pictures.
         """
-        from t2r_plugin.visualization import render_scene
+        from t2r_plugin.visualization import Scene, render_scene
 
         if image is not None and calib is None:
             raise ValueError('a camera picture needs the calibration of the frame (calib)')
@@ -480,39 +575,47 @@ class Talk2RadarInferencer:
             raise ValueError(f'{len(out_files)} picture files for {len(results)} results')
         cloud = self.load_points(points)
         matrices = self._calib_matrices(calib) if image is not None else None
+        objects = objects or {}
         pictures = []
         for k, res in enumerate(results):
-            pictures.append(
-                render_scene(
-                    cloud,
-                    res['prompt'],
-                    gt_boxes=res.get('gt_bboxes_3d'),
-                    gt_labels=res.get('gt_labels_3d'),
-                    pred_boxes=res['bboxes_3d'],
-                    pred_scores=res['scores_3d'],
-                    pred_labels=res['labels_3d'],
-                    class_names=self.class_names,
-                    image=image,
-                    lidar2cam=None if matrices is None else matrices['lidar2cam'],
-                    cam2img=None if matrices is None else matrices['cam2img'],
-                    label_top_k=label_top_k,
-                    out_file=None if out_files is None else out_files[k],
-                )
+            scene = Scene(
+                cloud,
+                res['prompt'],
+                gt_boxes=res.get('gt_bboxes_3d'),
+                gt_labels=res.get('gt_labels_3d'),
+                pred_boxes=res['bboxes_3d'],
+                pred_scores=res['scores_3d'],
+                pred_labels=res['labels_3d'],
+                other_boxes=objects.get('bboxes_3d'),
+                other_labels=objects.get('labels_3d'),
+                class_names=self.class_names,
+                image=image,
+                lidar2cam=None if matrices is None else matrices['lidar2cam'],
+                cam2img=None if matrices is None else matrices['cam2img'],
             )
+            out_file = None if out_files is None else out_files[k]
+            pictures.append(render_scene(scene, label_top_k=label_top_k, out_file=out_file))
         return pictures
 
     def to_html(
-        self, points: PointsInput, results: Sequence[Dict], out_file: str, title: str = ''
+        self,
+        points: PointsInput,
+        results: Sequence[Dict],
+        out_file: str,
+        title: str = '',
+        objects: Optional[Dict] = None,
     ) -> str:
         """Write the interactive 3D page of the results (one self-contained HTML file).
 
-        Every prompt's boxes are a layer of their own; see
-        :func:`t2r_plugin.visualization.write_html`. Returns ``out_file``.
+        Every prompt's boxes are a layer of their own (its referents too, when a result has
+        ``gt_bboxes_3d``), and ``objects`` (as in :meth:`visualize`) one layer of the frame;
+        see :func:`t2r_plugin.visualization.write_html`. Returns ``out_file``.
         """
         from t2r_plugin.visualization import write_html
 
+        cloud = self.load_points(points)
         return write_html(
-            out_file, self.load_points(points), results, class_names=self.class_names, title=title
+            out_file, cloud, results, class_names=self.class_names, title=title, objects=objects
         )
 
     def _name(self, label: int) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from typing import List
 
@@ -18,10 +19,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         '--prompt',
         action='append',
-        required=True,
-        help='a prompt; repeat for several prompts on the same frame',
+        default=None,
+        help='a prompt; repeat for several prompts on the same frame. Optional for a '
+        'text-blind detector (configs/vod/): without it, its boxes once',
     )
-    p.add_argument('--calib', default=None, help='KITTI calib file: adds camera-frame labels')
+    p.add_argument(
+        '--calib',
+        default=None,
+        help="the frame's KITTI calib file: adds camera-frame labels; needed by configs whose "
+        'test pipeline keeps the camera field of view (CameraFOVFilter: configs/vod/)',
+    )
     p.add_argument(
         '--score-thr',
         type=float,
@@ -41,7 +48,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar='FILE.txt',
         help="the frame's KITTI label file (label_2, with --calib): --show and --html draw its "
-        "objects of the model's classes as ground truth",
+        "objects of the model's classes: as ground truth without --prompt, else as the "
+        "frame's objects (which of them a prompt means is not in a label file)",
     )
     p.add_argument('--device', default='cpu', help='torch device: cpu, cuda, cuda:0 ...')
     p.add_argument(
@@ -56,7 +64,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar='FILE.jpg',
         help="the frame's camera image (image_2, with --calib): --show draws the camera view "
-        'beside the BEV',
+        'beside the BEV; its size bounds the camera field of view and the image boxes '
+        "(default: VoD's 1936 x 1216)",
     )
     p.add_argument(
         '--show',
@@ -86,8 +95,10 @@ def run(args: argparse.Namespace) -> int:
     from t2r_plugin.apis.inferencer import (
         check_score_thr,
         load_config,
+        needs_calibration,
         normalize_prompt,
         read_points_for,
+        takes_prompts,
     )
     from t2r_plugin.io.kitti import read_calib, read_label_file
     from t2r_plugin.io.outputs import atomic_write_json, check_output_file
@@ -95,11 +106,20 @@ def run(args: argparse.Namespace) -> int:
     # Everything that can be checked is checked before the model is built and run.
     if args.score_thr is not None:
         check_score_thr(args.score_thr)
-    for i, prompt in enumerate(args.prompt):
+    prompts = args.prompt or []
+    for i, prompt in enumerate(prompts):
         normalize_prompt(prompt, i)
     cfg = load_config(args.config)
     if args.cfg_options:
         cfg.merge_from_dict(parse_cfg_options(args.cfg_options))
+    if not prompts and takes_prompts(cfg):
+        raise ValueError(f'{args.config}: its model answers prompts; give --prompt TEXT')
+    calibrated = needs_calibration(cfg)
+    if calibrated and not args.calib:
+        raise ValueError(
+            f'{args.config}: its test pipeline has {", ".join(calibrated)} (the camera field '
+            "of view): give --calib FILE, the frame's KITTI calibration"
+        )
     if args.score_thr is not None:
         for key, old in lower_score_thresholds(cfg.model, args.score_thr).items():
             print(f'{key}: {old} -> {args.score_thr} (--score-thr)')
@@ -116,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         raise FileNotFoundError(f'checkpoint not found: {args.checkpoint}')
     if args.json:
         check_output_file(args.json, '--json file')
-    pictures = _picture_paths(args.show, len(args.prompt)) if args.show else []
+    pictures = _picture_paths(args.show, max(1, len(prompts))) if args.show else []
     for out in pictures:
         check_output_file(out, '--show picture')
     if args.html:
@@ -128,35 +148,70 @@ def run(args: argparse.Namespace) -> int:
         if not args.calib:
             raise ValueError(f'--image {args.image}: the camera view needs --calib (P2, R0_rect, '
                              f'Tr_velo_to_cam of the frame)')  # fmt: skip
-        if not args.show:
-            raise ValueError(f'--image {args.image}: only --show draws the image; add --show')
         image = load_image(args.image)
     inferencer = Talk2RadarInferencer(
         cfg, args.checkpoint, device=args.device, allow_partial=args.allow_partial
     )
     results = inferencer(
-        args.points, args.prompt, calib=args.calib, score_thr=args.score_thr or 0.0
+        args.points,
+        prompts or None,
+        calib=args.calib,
+        score_thr=args.score_thr or 0.0,
+        image=image,
     )
     for res in results:
-        print(f'{res["prompt"]!r}: {len(res["scores_3d"])} boxes')
-        for box, score, name in zip(res['bboxes_3d'], res['scores_3d'], res['label_names']):
-            print(f'  {name:<10} {score:.2f}  ' + ' '.join(f'{v:7.2f}' for v in box))
+        for line in box_table(res):
+            print(line)
     if args.json:
         atomic_write_json(args.json, results)
-    drawn = results
+    drawn, objects = results, None
     if args.labels:
         classes = inferencer.class_names
         boxes, labels, left_out = ground_truth_boxes(args.labels, args.calib, classes)
-        print(f'ground truth: {len(boxes)} boxes from {args.labels} ({left_out} of other classes)')
-        drawn = [dict(r, gt_bboxes_3d=boxes, gt_labels_3d=labels) for r in results]
+        found = f'{len(boxes)} boxes from {args.labels} ({left_out} of other classes)'
+        if prompts:  # a label file does not say which objects a prompt means
+            print(f"the frame's objects: {found}")
+            objects = dict(bboxes_3d=boxes, labels_3d=labels)
+        else:
+            print(f'ground truth: {found}')
+            drawn = [dict(r, gt_bboxes_3d=boxes, gt_labels_3d=labels) for r in results]
     if args.show:
-        inferencer.visualize(args.points, drawn, pictures, image=image, calib=args.calib)
+        inferencer.visualize(
+            args.points, drawn, pictures, image=image, calib=args.calib, objects=objects
+        )
         for out in pictures:
             print(f'picture: {out}')
     if args.html:
-        inferencer.to_html(args.points, drawn, args.html, title=os.path.basename(args.points))
+        title = os.path.basename(args.points)
+        inferencer.to_html(args.points, drawn, args.html, title=title, objects=objects)
         print(f'page: {args.html}')
     return 0
+
+
+#: Columns of the box table after the class and the score: the sensor-frame box.
+BOX_COLUMNS = ('x', 'y', 'z', 'l', 'w', 'h', 'yaw')
+
+
+def format_score(score: float) -> str:
+    """A score with 4 decimals, cut (not rounded): it never reads as reaching a threshold.
+
+    0.0975 prints 0.0975, 0.09996 prints 0.0999 (a 1e-7 tolerance keeps float32 values such as
+    0.7 at 0.7000).
+    """
+    return f'{math.floor(float(score) * 1e4 + 1e-3) / 1e4:.4f}'
+
+
+def box_table(result: dict) -> List[str]:
+    """The printed lines of one result: a title, a header and one row per box."""
+    prompt = result['prompt']
+    title = repr(prompt) if prompt is not None else '(no prompt)'
+    lines = [f'{title}: {len(result["scores_3d"])} boxes']
+    if result['scores_3d']:
+        header = f'  {"class":<10} {"score":>6}  ' + ' '.join(f'{c:>7}' for c in BOX_COLUMNS)
+        lines.append(header + '   (sensor frame: bottom centre x y z, size l w h in m, yaw rad)')
+    for box, score, name in zip(result['bboxes_3d'], result['scores_3d'], result['label_names']):
+        lines.append(f'  {name:<10} {format_score(score)}  ' + ' '.join(f'{v:7.2f}' for v in box))
+    return lines
 
 
 def _picture_paths(show: str, num_prompts: int) -> List[str]:

@@ -26,6 +26,7 @@ from t2r_plugin.visualization.boxes import (
     box_layers,
     place_labels,
 )
+from t2r_plugin.visualization.content import Scene, as_scene
 
 __all__ = [
     'render_bev',
@@ -108,7 +109,7 @@ def _draw_layer(ax, layer: BoxLayer, extent: Sequence[float]) -> np.ndarray:
         front = centres[i] + 0.5 * lengths[i] * np.array([np.cos(yaws[i]), np.sin(yaws[i])])
         ax.plot([-centres[i, 1], -front[1]], [centres[i, 0], front[0]], **style)
         # ground truth labelled below its footprint, predictions above
-        below = layer.linestyle == '-'
+        below = layer.linestyle != '--'
         edge = closed[:, 0].min() if below else closed[:, 0].max()
         anchors[i] = (-centres[i, 1], edge)
     return anchors
@@ -158,12 +159,14 @@ def draw_bev(
         )
         scatter.t2r_label = scale.label
     anchors = [_draw_layer(ax, layer, (x0, y0, x1, y1)) for layer in layers]
-    ax.plot([], [], color=GT_COLOUR, label='ground truth')
-    ax.plot([], [], color=PRED_COLOUR, ls='--', label='prediction')
+    # the legend lists what is drawn: the layers the scene holds, with their counts
+    for layer in layers:
+        ax.plot([], [], color=layer.colour, ls=layer.linestyle, label=layer.legend)
     hidden = sum(layer.hidden_texts for layer in layers)
     if hidden:
         ax.plot([], [], ls='none', label=f'{hidden} more boxes unlabelled')
-    ax.legend(loc='lower left', fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc='lower left', fontsize=7)
     ax.plot([0], [0], marker='^', color='black', ms=7)  # the ego sensor
     ax.set_xlim(-y1, -y0)
     ax.set_ylim(x0, x1)
@@ -180,7 +183,7 @@ def label_bev(ax, layers: Sequence[BoxLayer], anchors: Sequence[np.ndarray]) -> 
     """Write the layers' texts at their anchors, none overlapping (after the layout is final)."""
     ax.apply_aspect()
     for layer, where in zip(layers, anchors):
-        place_labels(ax, where, layer.texts, layer.colour, below=layer.linestyle == '-')
+        place_labels(ax, where, layer.texts, layer.colour, below=layer.linestyle != '--')
 
 
 def freeze_layout(fig: Figure) -> None:
@@ -226,64 +229,45 @@ def write_png(picture: np.ndarray, out_file: Union[str, os.PathLike, BinaryIO]) 
 
 
 def render_bev(
-    points: np.ndarray,
-    prompt: str = '',
-    gt_boxes=None,
-    gt_labels: Optional[Sequence[int]] = None,
-    pred_boxes=None,
-    pred_scores: Optional[Sequence[float]] = None,
-    pred_labels: Optional[Sequence[int]] = None,
-    class_names: Sequence[str] = ('Pedestrian', 'Cyclist', 'Car'),
+    scene: Union[Scene, np.ndarray],
+    prompt: Optional[str] = None,
+    *,
     point_cloud_range: Sequence[float] = DEFAULT_RANGE,
     colour_dim: Optional[int] = VELOCITY_DIM,
     score_thr: float = 0.0,
-    out_file: Optional[str] = None,
+    out_file: Union[None, str, os.PathLike, BinaryIO] = None,
     dpi: int = 110,
     label_top_k: int = DEFAULT_LABEL_TOP_K,
+    **fields,
 ) -> np.ndarray:
-    """Render one BEV picture.
+    """Render the BEV picture of a scene (its camera image, if any, is not drawn).
 
     Args:
-        points: (N, C) points in the sensor frame (x forward, y left, z up; m). Radar points
+        scene: What to draw (:class:`~t2r_plugin.visualization.content.Scene`), or its points
+            with ``prompt`` and the other fields as keywords (:func:`as_scene`). Radar points
             (C = 7) are coloured by column ``colour_dim`` (5 = compensated radial velocity,
             m/s); with ``colour_dim=None`` or fewer columns, by height z.
-        prompt: the prompt, drawn as the title.
-        gt_boxes: (M, 7) LiDAR-frame boxes (x, y, z, l, w, h, yaw) or ``LiDARInstance3DBoxes``.
-        gt_labels: (M,) class indices of ``gt_boxes``.
-        pred_boxes: (K, 7) predicted boxes, as ``gt_boxes``.
-        pred_scores: (K,) scores drawn next to the best predicted boxes.
-        pred_labels: (K,) class indices of the predictions.
-        class_names: names of the class indices.
+        prompt: The prompt (the title), with points for ``scene``.
         point_cloud_range: (x0, y0, z0, x1, y1, z1) extent of the picture, m.
-        colour_dim: point column that sets the colour.
-        score_thr: predictions below this score are not drawn.
-        out_file: if given, the PNG is written there (a path, or an open binary file).
-        dpi: resolution of the written picture.
-        label_top_k: only the best ``label_top_k`` predictions (by score) get a text.
+        colour_dim: Point column that sets the colour.
+        score_thr: Predictions below this score are not drawn.
+        out_file: If given, the PNG is written there (a path, or an open binary file).
+        dpi: Resolution of the written picture.
+        label_top_k: Only the best ``label_top_k`` predictions (by score) get a text.
+        **fields: :class:`Scene` fields, with points for ``scene``.
 
     Returns:
         np.ndarray: the picture, (H, W, 3) uint8 RGB.
     """
-    points = np.asarray(points, dtype=np.float32)
-    if points.ndim != 2 or points.shape[1] < 3:
-        raise ValueError(f'render_bev needs (N, C >= 3) points, got shape {points.shape}')
-    layers = box_layers(
-        gt_boxes,
-        gt_labels,
-        pred_boxes,
-        pred_scores,
-        pred_labels,
-        class_names,
-        score_thr,
-        label_top_k,
-    )
+    scene = as_scene(scene, prompt, **fields)
+    layers = box_layers(scene, score_thr, label_top_k)
     fig = Figure(figsize=(6.4, 5.6), dpi=dpi, layout='constrained')
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    scatter, anchors = draw_bev(ax, points, layers, point_cloud_range, colour_dim)
+    scatter, anchors = draw_bev(ax, scene.points, layers, point_cloud_range, colour_dim)
     if scatter is not None:
         fig.colorbar(scatter, ax=ax, fraction=0.04, pad=0.02, label=scatter.t2r_label)
-    ax.set_title('\n'.join(textwrap.wrap(prompt, 70)) or '(no prompt)', fontsize=9)
+    ax.set_title('\n'.join(textwrap.wrap(scene.prompt, 70)) or '(no prompt)', fontsize=9)
     freeze_layout(fig)
     label_bev(ax, layers, anchors)
     return rasterize(fig, out_file)

@@ -1,23 +1,29 @@
 """What the pictures draw of ground-truth and predicted boxes, shared by the BEV and camera views.
 
-A :class:`BoxLayer` is one colour of boxes (ground truth or predictions) with the text of each
-box; predictions are sorted by score and only the ``label_top_k`` best carry a text, so that a
-picture of an untrained model with dozens of overlapping boxes stays readable. Texts are put
-where they overlap no other text by :func:`place_labels`.
+A :class:`BoxLayer` is one colour of boxes (ground truth, other objects or predictions) with
+the text of each box; predictions are sorted by score and only the ``label_top_k`` best carry a
+text, so that a picture of an untrained model with dozens of overlapping boxes stays readable
+(ground truth is labelled apart: every box). Texts are put where they overlap no other text and
+stay inside the view by :func:`place_labels`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List, Optional, Sequence
+from typing import TYPE_CHECKING, List, Optional, Sequence
 
 import numpy as np
 import torch
 from matplotlib.transforms import Bbox, offset_copy
 from mmdet3d.structures import LiDARInstance3DBoxes
 
+if TYPE_CHECKING:
+    from t2r_plugin.visualization.content import Scene
+
 GT_COLOUR = '#1a9641'
 PRED_COLOUR = '#d7191c'
+#: Other objects of the frame (not the picture's ground truth).
+OTHER_COLOUR = '#7f7f7f'
 #: Predictions with a text (the best by score); the others are drawn without one.
 DEFAULT_LABEL_TOP_K = 5
 #: Vertical offsets (points) tried in turn for a text that would overlap one already placed.
@@ -31,10 +37,11 @@ class BoxLayer:
     Attributes:
         boxes: (N, 7) boxes in the point-sensor frame (bottom centre x, y, z, l, w, h, yaw).
         colour: Matplotlib colour.
-        linestyle: ``'-'`` (ground truth) or ``'--'`` (predictions).
+        linestyle: ``'-'`` (ground truth), ``':'`` (other objects) or ``'--'`` (predictions).
         texts: (N,) text of each box, ``''`` for none.
-        name: Legend name (``'ground truth'``, ``'prediction'``).
+        name: Legend name (``'ground truth'``, ``'other objects'``, ``'prediction'``).
         hidden_texts: How many boxes were left without a text (beyond the top k).
+        note: What the legend adds after the count (the score threshold of predictions).
     """
 
     boxes: LiDARInstance3DBoxes
@@ -43,6 +50,12 @@ class BoxLayer:
     texts: List[str]
     name: str
     hidden_texts: int = 0
+    note: str = ''
+
+    @property
+    def legend(self) -> str:
+        """The legend entry: the name, how many boxes are drawn and the note."""
+        return f'{self.name} ({len(self.boxes)}{", " + self.note if self.note else ""})'
 
 
 def as_boxes(boxes) -> Optional[LiDARInstance3DBoxes]:
@@ -62,62 +75,57 @@ def class_name(label, class_names: Sequence[str]) -> str:
 
 
 def box_layers(
-    gt_boxes=None,
-    gt_labels: Optional[Sequence[int]] = None,
-    pred_boxes=None,
-    pred_scores: Optional[Sequence[float]] = None,
-    pred_labels: Optional[Sequence[int]] = None,
-    class_names: Sequence[str] = ('Pedestrian', 'Cyclist', 'Car'),
-    score_thr: float = 0.0,
-    label_top_k: int = DEFAULT_LABEL_TOP_K,
+    scene: 'Scene', score_thr: float = 0.0, label_top_k: int = DEFAULT_LABEL_TOP_K
 ) -> List[BoxLayer]:
-    """The ground-truth and prediction layers of a picture.
+    """The box layers of a picture: those the scene holds, ground truth first.
 
     Args:
-        gt_boxes: (M, 7) sensor-frame boxes or ``LiDARInstance3DBoxes``.
-        gt_labels: (M,) class indices.
-        pred_boxes: (K, 7) predicted boxes.
-        pred_scores: (K,) scores (all 1 when None).
-        pred_labels: (K,) class indices.
-        class_names: Names of the class indices.
+        scene: What to draw (:class:`~t2r_plugin.visualization.content.Scene`).
         score_thr: Predictions below it are left out.
-        label_top_k: Texts for at most this many boxes per layer (the best predictions).
+        label_top_k: Texts for at most this many predictions (the best by score). Ground
+            truth is labelled apart from it: every ground-truth box has its class name.
 
     Returns:
-        The non-empty layers, ground truth first; predictions sorted by decreasing score.
+        One layer per kind of boxes the scene holds (``None`` kinds are not drawn; an empty
+        one is a layer of no boxes, so that the legend says "0"): ground truth, other objects,
+        predictions (sorted by decreasing score).
     """
+    names = scene.class_names
     layers = []
-    gt = as_boxes(gt_boxes)
-    if gt is not None and len(gt):
-        texts = [class_name(v, class_names) for v in gt_labels] if gt_labels is not None else []
-        texts = (texts or [''] * len(gt))[: len(gt)]
-        hidden = max(0, len(gt) - label_top_k)
-        texts = [t if i < label_top_k else '' for i, t in enumerate(texts)]
-        layers.append(BoxLayer(gt, GT_COLOUR, '-', texts, 'ground truth', hidden))
-    pred = as_boxes(pred_boxes)
-    if pred is not None and len(pred):
-        scores = np.ones(len(pred)) if pred_scores is None else np.asarray(pred_scores, float)
+    if scene.gt_boxes is not None:
+        gt = scene.gt_boxes
+        labels = scene.gt_labels
+        texts = [class_name(v, names) for v in labels] if labels is not None else [''] * len(gt)
+        layers.append(BoxLayer(gt, GT_COLOUR, '-', texts, 'ground truth'))
+    if scene.other_boxes is not None:
+        name = 'other objects' if scene.gt_boxes is not None else 'objects of the frame'
+        other = scene.other_boxes
+        layers.append(BoxLayer(other, OTHER_COLOUR, ':', [''] * len(other), name))
+    pred = scene.pred_boxes
+    if pred is not None:
+        scores = np.ones(len(pred)) if scene.pred_scores is None else scene.pred_scores
         order = [i for i in np.argsort(-scores, kind='stable') if scores[i] >= score_thr]
-        if order:
-            labels = np.asarray(pred_labels) if pred_labels is not None else None
-            texts = [
-                (f'{class_name(labels[i], class_names)} ' if labels is not None else '')
-                + f'{scores[i]:.2f}'
-                if rank < label_top_k
-                else ''
-                for rank, i in enumerate(order)
-            ]
-            kept = pred[torch.as_tensor(np.asarray(order, dtype=np.int64))]
-            hidden = max(0, len(order) - label_top_k)
-            layers.append(BoxLayer(kept, PRED_COLOUR, '--', texts, 'prediction', hidden))
+        labels = scene.pred_labels
+        texts = [
+            (f'{class_name(labels[i], names)} ' if labels is not None else '') + f'{scores[i]:.2f}'
+            if rank < label_top_k
+            else ''
+            for rank, i in enumerate(order)
+        ]
+        kept = pred[torch.as_tensor(np.asarray(order, dtype=np.int64))]
+        hidden = max(0, len(order) - label_top_k)
+        note = f'score >= {score_thr:g}' if score_thr > 0 else ''
+        layers.append(BoxLayer(kept, PRED_COLOUR, '--', texts, 'prediction', hidden, note))
     return layers
 
 
 def place_labels(ax, anchors: np.ndarray, texts: Sequence[str], colour: str, below: bool) -> list:
     """Write ``texts`` at ``anchors`` (data coordinates), moved up or down until none overlaps.
 
-    Call it after the axes got their final position and limits (``tight_layout``,
-    ``apply_aspect``): the overlap test uses the texts' extents on the canvas.
+    A text that would reach past the edge of the axes (a box near the border of the picture) is
+    moved inwards until it fits, so that no text is cut. Call it after the axes got their final
+    position and limits (``tight_layout``, ``apply_aspect``): the overlap test uses the texts'
+    extents on the canvas.
 
     Args:
         ax: The axes.
@@ -134,35 +142,34 @@ def place_labels(ax, anchors: np.ndarray, texts: Sequence[str], colour: str, bel
     placed: List[Bbox] = [t.get_window_extent(renderer) for t in getattr(ax, '_t2r_labels', [])]
     written = []
     view = ax.get_window_extent(renderer)
+    dots = fig.dpi / 72.0  # canvas pixels per point
     for (x, y), text in zip(np.asarray(anchors, dtype=float).reshape(-1, 2), texts):
         if not text or not np.isfinite([x, y]).all():
             continue
-        artist = None
+        artist = ax.text(
+            x,
+            y,
+            text,
+            color=colour,
+            fontsize=7,
+            ha='center',
+            va='top' if below else 'bottom',
+            clip_on=True,
+            bbox=dict(boxstyle='round,pad=0.15', fc='white', ec='none', alpha=0.75),
+        )
         for dy in LABEL_OFFSETS:
-            shift = -dy - 3 if below else dy + 3
-            transform = offset_copy(ax.transData, fig=fig, y=shift, units='points')
-            if artist is None:
-                artist = ax.text(
-                    x,
-                    y,
-                    text,
-                    color=colour,
-                    fontsize=7,
-                    ha='center',
-                    va='top' if below else 'bottom',
-                    transform=transform,
-                    clip_on=True,
-                    bbox=dict(boxstyle='round,pad=0.15', fc='white', ec='none', alpha=0.75),
-                )
-            else:
-                artist.set_transform(transform)
+            shift_y = (-dy - 3 if below else dy + 3) * dots
+            artist.set_transform(offset_copy(ax.transData, fig=fig, y=shift_y, units='dots'))
+            extent = artist.get_window_extent(renderer)
+            # inwards, by what sticks out past each edge of the view (a box at the border)
+            shift_x = max(0.0, view.x0 - extent.x0) - max(0.0, extent.x1 - view.x1)
+            shift_y += max(0.0, view.y0 - extent.y0) - max(0.0, extent.y1 - view.y1)
+            transform = offset_copy(ax.transData, fig=fig, x=shift_x, y=shift_y, units='dots')
+            artist.set_transform(transform)
             extent = artist.get_window_extent(renderer)
             if not any(extent.overlaps(other) for other in placed):
                 break
         else:  # no free place nearby: leave this text out rather than pile it on another
-            artist.remove()
-            continue
-        if not view.overlaps(extent):
             artist.remove()
             continue
         placed.append(extent)

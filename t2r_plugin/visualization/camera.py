@@ -210,6 +210,9 @@ def draw_camera(
             ax.scatter(uv[order, 0], uv[order, 1], c='white', **style)
     anchors = []
     for layer in layers:
+        if not len(layer.boxes):  # an empty layer (in the legend with 0 boxes)
+            anchors.append(np.zeros((0, 2)))
+            continue
         segments, visible = box_segments_in_image(layer.boxes, lidar2cam, cam2img, (height, width))
         lines = segments[visible]
         if len(lines):

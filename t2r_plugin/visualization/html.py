@@ -18,12 +18,18 @@ import numpy as np
 
 from t2r_plugin.io.outputs import atomic_write_text
 from t2r_plugin.visualization.bev import VELOCITY_DIM, point_colour_scale
-from t2r_plugin.visualization.boxes import GT_COLOUR, as_boxes, box_points, class_name
+from t2r_plugin.visualization.boxes import (
+    GT_COLOUR,
+    OTHER_COLOUR,
+    as_boxes,
+    box_points,
+    class_name,
+)
 from t2r_plugin.visualization.camera import BOX_EDGES, FRONT_DIAGONALS
 
-#: One colour per prompt layer: none is red or blue (the points' scale) or green (the ground
-#: truth).
-LAYER_COLOURS = ('#ff7f0e', '#9467bd', '#8c564b', '#e377c2', '#17becf', '#bcbd22', '#555555')
+#: One colour per prompt layer: none is red or blue (the points' scale), green (the referents)
+#: or grey (the other objects).
+LAYER_COLOURS = ('#ff7f0e', '#9467bd', '#8c564b', '#e377c2', '#17becf', '#bcbd22', '#e6ab02')
 #: Point columns of VoD radar files, for the points' hover text.
 _RADAR_NAMES = ('x', 'y', 'z', 'RCS', 'v_r', 'v_r_comp', 'time')
 
@@ -88,6 +94,29 @@ def _box_texts(points, boxes, labels, scores, class_names, heading: str) -> List
     return texts
 
 
+def _object_traces(go, points, objects: Dict, referents: List[np.ndarray], class_names):
+    """The layer of the frame's objects that are no prompt's referent."""
+    boxes = as_boxes(objects.get('bboxes_3d'))
+    if boxes is None or not len(boxes):
+        return []
+    labels = np.asarray(objects.get('labels_3d', np.zeros(len(boxes))), dtype=int)
+    if len(labels) != len(boxes):
+        raise ValueError(f'objects: {len(labels)} labels_3d for {len(boxes)} bboxes_3d')
+    tensor = boxes.tensor[:, :7].cpu().numpy()
+    known = np.concatenate(referents) if referents else np.zeros((0, 7))
+    keep = [i for i, box in enumerate(tensor) if not np.isclose(known, box, atol=1e-3).all(1).any()]
+    if not keep:
+        return []
+    boxes, labels = boxes[keep], labels[keep]
+    heading = 'other object' if referents else 'object of the frame'
+    name = f'{"other objects" if referents else "objects of the frame"} ({len(boxes)})'
+    texts = _box_texts(points, boxes, labels, None, class_names, heading)
+    return [
+        _box_trace(go, boxes, texts, OTHER_COLOUR, name, 'objects', 'dot'),
+        _centre_trace(go, boxes, texts, OTHER_COLOUR, 'objects'),
+    ]
+
+
 def scene_page(
     points: np.ndarray,
     results: Sequence[Dict],
@@ -95,19 +124,28 @@ def scene_page(
     title: str = '',
     colour_dim: Optional[int] = VELOCITY_DIM,
     score_thr: float = 0.0,
+    objects: Optional[Dict] = None,
 ):
     """The plotly figure of a frame and its prompts' boxes.
+
+    Each prompt has the layer of its boxes and, when its result names them, the layer of its
+    referents (``gt_bboxes_3d``: "referents"; "ground truth" for a result without a prompt).
+    The frame's objects (``objects``, e.g. a label file's) are one layer of their own: those
+    that are no prompt's referent, "other objects" (or "objects of the frame" when no result
+    names referents), never listed as a prompt's ground truth.
 
     Args:
         points: (N, C) sensor-frame points (x forward, y left, z up; m).
         results: One dict per prompt, as :class:`~t2r_plugin.apis.Talk2RadarInferencer`
             returns them: ``prompt``, ``bboxes_3d`` ((K, 7) bottom centre x, y, z, l, w, h,
             yaw), ``scores_3d`` (K,), ``labels_3d`` (K,); optionally ``gt_bboxes_3d`` and
-            ``gt_labels_3d`` (a ground-truth layer of that prompt).
+            ``gt_labels_3d`` (the prompt's referents).
         class_names: Names of the class indices.
         title: Page title (default: the number of prompts).
         colour_dim: Point column that colours the points (None: height).
         score_thr: Boxes below this score are left out.
+        objects: The frame's objects, ``bboxes_3d`` ((J, 7), as above) and ``labels_3d``
+            (J,), or None.
 
     Returns:
         ``plotly.graph_objects.Figure``.
@@ -148,8 +186,9 @@ def scene_page(
                 hoverinfo='text',
             )
         )
+    referents: List[np.ndarray] = []
     for k, res in enumerate(results):
-        prompt = str(res.get('prompt', f'prompt {k}'))
+        prompt = str(res.get('prompt') or ('(no prompt)' if 'prompt' in res else f'prompt {k}'))
         heading = html_text.escape(textwrap.shorten(prompt, 60, placeholder=' ...'))
         colour = LAYER_COLOURS[k % len(LAYER_COLOURS)]
         short = textwrap.shorten(prompt, 48, placeholder=' ...')
@@ -174,11 +213,16 @@ def scene_page(
             )  # fmt: skip
         gt = as_boxes(res.get('gt_bboxes_3d'))
         if gt is not None and len(gt):
+            # a prompt's ground truth is what it refers to; without a prompt, every object
+            kind = 'referent' if res.get('prompt') else 'ground truth'
             gt_labels = np.asarray(res.get('gt_labels_3d', np.zeros(len(gt))), dtype=int)
-            texts = _box_texts(points, gt, gt_labels, None, class_names, heading + ' (truth)')
-            gt_name = f'{k + 1}: ground truth ({len(gt)})'
+            texts = _box_texts(points, gt, gt_labels, None, class_names, f'{heading} ({kind})')
+            gt_name = f'{k + 1}: {"referents" if kind == "referent" else kind} ({len(gt)})'
             traces.append(_box_trace(go, gt, texts, GT_COLOUR, gt_name, group + 'gt', 'dash'))
             traces.append(_centre_trace(go, gt, texts, GT_COLOUR, group + 'gt'))
+            referents.append(gt.tensor[:, :7].cpu().numpy())
+    if objects is not None:
+        traces += _object_traces(go, points, objects, referents, class_names)
     traces.append(  # the ego sensor
         go.Scatter3d(x=[0], y=[0], z=[0], mode='markers', name='sensor',
                      marker=dict(size=6, color='black', symbol='diamond'), hovertext=['sensor'],
@@ -218,7 +262,7 @@ def write_html(out_file: str, points: np.ndarray, results: Sequence[Dict], **kwa
         out_file: The ``.html`` file.
         points: See :func:`scene_page`.
         results: See :func:`scene_page`.
-        **kwargs: ``class_names``, ``title``, ``colour_dim``, ``score_thr``.
+        **kwargs: ``class_names``, ``title``, ``colour_dim``, ``score_thr``, ``objects``.
 
     Returns:
         ``out_file``.

@@ -12,7 +12,9 @@ Where the pictures go:
 - ``mim test mmdet3d CONFIG --checkpoint CKPT --show-dir DIR --task lidar_det``: one PNG per
   prompt, ``<work_dir>/<timestamp>/DIR/<prompt_id>.png`` (mmdet3d names the file after the
   point file, so the prompts of one frame would overwrite each other; the prompt id is used
-  instead);
+  instead; a VoD sample without a prompt keeps ``<frame_id>.png``). The hook draws no ground
+  truth unless ``--cfg-options default_hooks.visualization.draw_gt=True``, and predictions
+  from ``--score-thr`` (default 0.1); the legend lists only what is drawn;
 - validation during training: the visualizer's backends (``LocalVisBackend``:
   ``<work_dir>/<timestamp>/vis_data/vis_image/<prompt_id>_<step>.png``);
 - ``--show``: a window per picture where a display is available; without one, a single log
@@ -35,6 +37,7 @@ from mmengine.visualization import Visualizer
 
 from t2r_plugin.visualization.bev import DEFAULT_RANGE, VELOCITY_DIM, write_png
 from t2r_plugin.visualization.boxes import DEFAULT_LABEL_TOP_K
+from t2r_plugin.visualization.content import DEFAULT_CLASSES, Scene
 from t2r_plugin.visualization.scene import render_scene
 
 #: Matplotlib backends that draw to files only.
@@ -93,21 +96,12 @@ class Talk2RadarVisualizer(Det3DLocalVisualizer):
         draw_pred: bool = True,
         pred_score_thr: float = 0.0,
     ) -> np.ndarray:
-        """The (H, W, 3) uint8 picture of one sample; see :func:`render_scene`."""
-        classes = (self.dataset_meta or {}).get('classes', ('Pedestrian', 'Cyclist', 'Car'))
-        gt_boxes = gt_labels = pred_boxes = pred_scores = pred_labels = None
-        if draw_gt:
-            if 'gt_instances_3d' in data_sample and len(data_sample.gt_instances_3d):
-                gt_boxes = data_sample.gt_instances_3d.bboxes_3d
-                gt_labels = data_sample.gt_instances_3d.labels_3d.tolist()
-            elif 'eval_ann_info' in data_sample and data_sample.eval_ann_info:
-                ann = data_sample.eval_ann_info
-                gt_boxes, gt_labels = ann['gt_bboxes_3d'], list(ann['gt_labels_3d'])
-        if draw_pred and 'pred_instances_3d' in data_sample:
-            pred = data_sample.pred_instances_3d
-            pred_boxes = pred.bboxes_3d
-            pred_scores = pred.scores_3d.cpu().numpy()
-            pred_labels = pred.labels_3d.cpu().numpy()
+        """The (H, W, 3) uint8 picture of one sample; see :func:`render_scene`.
+
+        Only what is drawn is in the legend: mmdet3d's ``Det3DVisualizationHook`` passes
+        ``draw_gt=False`` unless its config sets ``draw_gt=True``.
+        """
+        classes = (self.dataset_meta or {}).get('classes', DEFAULT_CLASSES)
         meta = data_sample.metainfo
         image = meta.get('img_path') if self.use_camera else None
         if isinstance(image, (list, tuple)):  # multi-view samples: the first camera
@@ -118,19 +112,11 @@ class Talk2RadarVisualizer(Det3DLocalVisualizer):
                 'image', f'{image}: image file not found; the pictures show the BEV alone'
             )
             image = None
-        with_camera = bool(image) and 'lidar2cam' in meta and 'cam2img' in meta
+        scene = Scene.from_data_sample(
+            points, data_sample, classes, draw_gt, draw_pred, image=image or None
+        )
         return render_scene(
-            points,
-            prompt=meta.get('prompt', ''),
-            gt_boxes=gt_boxes,
-            gt_labels=gt_labels,
-            pred_boxes=pred_boxes,
-            pred_scores=pred_scores,
-            pred_labels=pred_labels,
-            class_names=classes,
-            image=image if with_camera else None,
-            lidar2cam=np.asarray(meta['lidar2cam']) if with_camera else None,
-            cam2img=np.asarray(meta['cam2img']) if with_camera else None,
+            scene,
             point_cloud_range=self.point_cloud_range,
             colour_dim=self.colour_dim,
             score_thr=pred_score_thr,

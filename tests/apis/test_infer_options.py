@@ -1,6 +1,6 @@
 """``t2r infer`` options that change the config or add to the pictures: ``--cfg-options``,
-``--score-thr`` below the model's own threshold, ``--labels`` (ground truth from a KITTI label
-file and the calibration).
+``--score-thr`` below the model's own threshold, ``--labels`` (the objects of a KITTI label file,
+with the calibration).
 
 The checkpoint (`low_score_checkpoint`, tests/apis/conftest.py) is the demo T-RadarNet with
 initialised weights whose heatmap prior is
@@ -108,7 +108,9 @@ def test_ground_truth_boxes_are_the_datasets(frame, synthetic_set, mmdet3d_scope
     assert labels == info['ann_info']['gt_labels_3d'].tolist() and left_out == 0
 
 
-def test_labels_are_drawn_as_ground_truth(low_score_checkpoint, frame, tmp_path, capsys):
+def test_labels_are_drawn_as_the_frames_objects(low_score_checkpoint, frame, tmp_path, capsys):
+    # a label file does not say which objects a prompt means: they are the frame's objects,
+    # not each prompt's ground truth (without a prompt, configs/vod/: the ground truth)
     base = ['--score-thr', '0.02', '--calib', frame['calib']]
     infer(
         low_score_checkpoint,
@@ -123,7 +125,9 @@ def test_labels_are_drawn_as_ground_truth(low_score_checkpoint, frame, tmp_path,
         '--labels', frame['labels'],
     )  # fmt: skip
     n = len(Path(frame['labels']).read_text().splitlines())
-    assert f'ground truth: {n} boxes from {frame["labels"]}' in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert f"the frame's objects: {n} boxes from {frame['labels']}" in out
+    assert 'ground truth' not in out
     plain = np.asarray(Image.open(tmp_path / 'plain.png'))
     with_gt = np.asarray(Image.open(tmp_path / 'gt.png'))
     assert plain.shape == with_gt.shape and (plain != with_gt).any()

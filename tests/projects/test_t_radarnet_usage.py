@@ -132,5 +132,5 @@ def test_pictures_are_written_per_prompt(usage_run):
 
 def test_one_frame_with_own_prompts(usage_run):
     out = output_of(usage_run, 't2r infer')
-    assert "'the car in front of us':" in out and 'ground truth: ' in out
+    assert "'the car in front of us':" in out and "the frame's objects: " in out
     assert (usage_run['here'] / 'answer.png').is_file()

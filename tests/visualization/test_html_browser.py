@@ -85,7 +85,7 @@ def test_page_layers_and_hover_texts():
     names = [t.name for t in fig.data if t.showlegend is not False]
     assert names[0] == 'points (400)'
     assert names[1].startswith('1: the car approaching on the left (1 boxes)')
-    assert names[2] == '1: ground truth (1)'
+    assert names[2] == '1: referents (1)'  # the prompt's ground truth: what it refers to
     assert names[3].startswith('2: the cyclist ahead (1 boxes)')
     assert names[4].startswith('3: the truck behind us (0 boxes)')  # found nothing: still a layer
     # the legend toggles each prompt's wireframe and centre markers together
@@ -97,6 +97,37 @@ def test_page_layers_and_hover_texts():
     assert 'radial speed -3.0 m/s' in hover
     assert 'v_r_comp' in fig.data[0].hovertext[0] and 'RCS' in fig.data[0].hovertext[0]
     assert fig.data[0].marker.colorbar.title.text == 'v_r compensated (m/s)'
+
+
+def test_page_names_each_prompts_referents_and_the_frames_other_objects():
+    points, results = frame()
+    car = results[0]['gt_bboxes_3d'][0]
+    cyclist = [30.0, -2.0, -1.2, 1.8, 0.6, 1.7, 0.0]
+    pedestrian = [12.0, -6.0, -1.0, 0.8, 0.6, 1.8, 0.0]
+    results[1] = dict(results[1], gt_bboxes_3d=[cyclist], gt_labels_3d=[1])
+    # the frame's objects (a label file's): the two referents and one object no prompt means
+    objects = dict(bboxes_3d=[car, cyclist, pedestrian], labels_3d=[2, 1, 0])
+    fig = scene_page(points, results, objects=objects)
+    names = [t.name for t in fig.data if t.showlegend is not False]
+    assert [n for n in names if 'referents' in n] == ['1: referents (1)', '2: referents (1)']
+    assert 'other objects (1)' in names
+    assert not [n for n in names if 'ground truth' in n]
+    (other,) = [t for t in fig.data if t.legendgroup == 'objects' and t.mode == 'markers']
+    assert len(other.x) == 1 and other.x[0] == pytest.approx(12.0)
+    assert 'other object' in other.hovertext[0] and 'Pedestrian' in other.hovertext[0]
+
+    # no prompt names its referents (t2r infer --labels): the objects of the frame, once
+    plain = [dict(r) for r in results]
+    for r in plain:
+        r.pop('gt_bboxes_3d', None)
+        r.pop('gt_labels_3d', None)
+    names = [t.name for t in scene_page(points, plain, objects=objects).data]
+    assert names.count('objects of the frame (3)') == 1
+    # a detector without prompts: its result's boxes to compare with are the ground truth
+    lone = dict(prompt=None, bboxes_3d=[car], scores_3d=[0.9], labels_3d=[2],
+                gt_bboxes_3d=[car], gt_labels_3d=[2])  # fmt: skip
+    names = [t.name for t in scene_page(points, [lone]).data if t.showlegend is not False]
+    assert names[1].startswith('1: (no prompt) (1 boxes)') and names[2] == '1: ground truth (1)'
 
 
 def test_page_is_self_contained(tmp_path):
