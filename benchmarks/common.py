@@ -96,12 +96,26 @@ def medians(times: Dict[Hashable, List[float]]) -> Dict[Hashable, float]:
     return {key: statistics.median(v) for key, v in times.items()}
 
 
+def run_stamp() -> Dict[str, str]:
+    """When and how this run was made: ``measured_at`` (UTC) and ``command`` (as typed)."""
+    script = Path(sys.argv[0])
+    name = f'benchmarks/{script.name}' if script.suffix == '.py' else script.name
+    return dict(
+        measured_at=time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()),
+        command=' '.join([name, *sys.argv[1:]]),
+    )
+
+
 def write_json(name: str, result: Dict[str, object], out_dir: Optional[Path] = None) -> Path:
-    """Write ``result`` to ``<out_dir>/<name>.json`` (default benchmarks/results/)."""
+    """Write ``result`` to ``<out_dir>/<name>.json`` (default benchmarks/results/).
+
+    ``measured_at`` and ``command`` (:func:`run_stamp`) are added unless ``result`` has them;
+    ``benchmarks/readme_table.py`` reads them.
+    """
     out_dir = Path(out_dir) if out_dir is not None else RESULTS
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f'{name}.json'
-    path.write_text(json.dumps(result, indent=2, default=str))
+    path.write_text(json.dumps({**run_stamp(), **result}, indent=2, default=str))
     return path
 
 

@@ -10,7 +10,9 @@ and file parsing included) against a subprocess running the devkit's ``Evaluatio
 folders (its imports and numba compilation included). Prints both tables, checks that every
 figure agrees (11-point figures from the devkit's result, 40-point ones from its ``do_eval``;
 the whole-process runs compare their 11-point figures), writes
-``benchmarks/results/metric_speed.json``.
+``benchmarks/results/metric_speed.json``. The devkit installed is the PyPI ``vod-tudelft``
+1.0.3, so ours runs with ``devkit='pypi-1.0.3'`` (``t2r eval --devkit pypi-1.0.3``), the
+variant that reproduces it.
 
     .venv/bin/python benchmarks/metric_speed.py [--frames 1296] [--seed 0]
 """
@@ -178,13 +180,16 @@ def run_devkit(gt_dir: str, pred_dir: str):
     return seconds, figures
 
 
-def run_ours(gt_dir: str, pred_dir: str):
+def run_ours(gt_dir: str, pred_dir: str, devkit: str = None):
     from t2r_plugin.evaluation.functional.vod_eval import evaluate_label_folders
 
     start = time.perf_counter()
-    res = evaluate_label_folders(gt_dir, pred_dir)
+    res = evaluate_label_folders(gt_dir, pred_dir, devkit=devkit or DEVKIT)
     return time.perf_counter() - start, res
 
+
+#: The variant of ours that reproduces the installed devkit (PyPI vod-tudelft 1.0.3).
+DEVKIT = 'pypi-1.0.3'
 
 #: The devkit's whole process: what a user runs on the two folders.
 DEVKIT_PROCESS = """
@@ -208,7 +213,9 @@ def run_whole_processes(gt_dir: str, pred_dir: str, root: str):
     out = os.path.join(root, 't2r_eval.json')
     start = time.perf_counter()
     proc = subprocess.run(
-        _t2r_command() + ['eval', '--gt-labels', gt_dir, '--pred-labels', pred_dir, '--json', out],
+        _t2r_command()
+        + ['eval', '--gt-labels', gt_dir, '--pred-labels', pred_dir, '--json', out]
+        + ['--devkit', DEVKIT],
         capture_output=True,
         text=True,
     )
@@ -254,6 +261,8 @@ def main(argv=None) -> int:
         proc_ours, proc_dev, proc_ours_figs, proc_dev_figs = run_whole_processes(
             gt_dir, pred_dir, root
         )
+        # the devkit's repository version (no +0.01 offsets) on the same folders
+        _, ours_repository = run_ours(gt_dir, pred_dir, devkit='repository')
     assert devkit == devkit2
     diffs = {k: abs(ours[k] - v) for k, v in devkit.items()}
     max_diff = max(diffs.values())
@@ -282,6 +291,14 @@ def main(argv=None) -> int:
     )
     proc_diffs = {k: abs(proc_ours_figs[k] - v) for k, v in proc_dev_figs.items()}
     proc_ratio = proc_dev / proc_ours
+    offsets = {k: ours[k] - ours_repository[k] for k in devkit}
+    offset_key = max(offsets, key=lambda k: abs(offsets[k]))
+    print(
+        f"devkit='repository' vs 'pypi-1.0.3' (its +0.01 offsets) on these folders: max |diff| "
+        f'{abs(offsets[offset_key]):.2f} AP ({offset_key}: {ours_repository[offset_key]:.2f} vs '
+        f'{ours[offset_key]:.2f}); {sum(v != 0 for v in offsets.values())}/{len(offsets)} '
+        'figures differ'
+    )
     print(f'\nwhole processes (start-up, imports, parsing, evaluation){"seconds":>11}')
     print(f'{"official devkit (python -c Evaluation(...).evaluate)":<57}{proc_dev:>11.2f}')
     print(f'{"t2r eval":<57}{proc_ours:>11.2f}')
@@ -292,6 +309,11 @@ def main(argv=None) -> int:
 
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     report = dict(
+        benchmark='metric_speed',
+        command='benchmarks/metric_speed.py ' + ' '.join(sys.argv[1:] if argv is None else argv),
+        measured_at=time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()),
+        load_average_1m=os.getloadavg()[0] if hasattr(os, 'getloadavg') else None,
+        platform=platform.platform(),
         frames=args.frames,
         seed=args.seed,
         gt_boxes=n_gt,
@@ -318,6 +340,13 @@ def main(argv=None) -> int:
         ),
         ours={k: ours[k] for k in devkit},
         devkit=devkit,
+        devkit_variant=DEVKIT,
+        repository_variant=dict(
+            figures={k: ours_repository[k] for k in devkit},
+            max_abs_diff_vs_pypi=abs(offsets[offset_key]),
+            worst_key=offset_key,
+            figures_differing=sum(v != 0 for v in offsets.values()),
+        ),
     )
     with open(args.out, 'w') as f:
         json.dump(report, f, indent=2)

@@ -7,6 +7,12 @@ at once. Configs still load the plugin with one line,
 mmdet3d's registries before a config needs it (at once if mmdet3d's registries exist, else
 on their first use: :mod:`t2r_plugin.lazy`).
 
+One fix does not wait for a registry: the checkpoint allowlist
+(:func:`t2r_plugin.compat.allow_mmengine_checkpoint_globals`) is applied as soon as
+``mmengine.runner.checkpoint`` is imported (at once if it already is), so that ``import
+t2r_plugin`` followed by mmengine's ``load_checkpoint`` loads an ordinary mmengine checkpoint
+under torch >= 2.6 (``weights_only=True``) without anything else being touched.
+
 ``import t2r_plugin.registration`` (or ``custom_imports = dict(imports=
 ['t2r_plugin.registration'])``) registers everything eagerly. Subpackages are imported on
 first attribute access (``t2r_plugin.models``, ``t2r_plugin.datasets``, ...).

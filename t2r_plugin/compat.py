@@ -1,4 +1,10 @@
-"""Small fixes for the pinned OpenMMLab stack, applied once on ``import t2r_plugin``.
+"""Small fixes for the pinned OpenMMLab stack, applied when the plugin registers.
+
+:func:`apply_all` runs once, from :mod:`t2r_plugin.registration` (a config's
+``custom_imports``, the first use of a registry, ``import t2r_plugin.registration``). The
+checkpoint allowlist does not wait for it: after ``import t2r_plugin`` it is applied as soon as
+``mmengine.runner.checkpoint`` is imported (``t2r_plugin/__init__.py``), so mmengine's
+``load_checkpoint`` works in a script that builds nothing through a registry.
 
 Each fix is idempotent and tested in ``tests/foundation``:
 

@@ -156,8 +156,22 @@ def registration_pending() -> bool:
     return REGISTRATION_MODULE not in sys.modules
 
 
+#: The module whose import makes the checkpoint allowlist necessary (mmengine's loader).
+CHECKPOINT_MODULE = 'mmengine.runner.checkpoint'
+
+
+def _allow_checkpoint_globals(module) -> None:
+    """Allowlist the globals of mmengine checkpoints once mmengine can load checkpoints."""
+    importlib.import_module('t2r_plugin.compat').allow_mmengine_checkpoint_globals()
+
+
 def set_up_registration() -> None:
-    """Register the plugin now if mmdet3d's registries exist, else on their first use."""
+    """Register the plugin now if mmdet3d's registries exist, else on their first use.
+
+    The checkpoint allowlist does not wait for a registry: it is applied as soon as
+    ``mmengine.runner.checkpoint`` is imported (at once if it already is).
+    """
+    _when_imported(CHECKPOINT_MODULE, _allow_checkpoint_globals)
     if 'mmdet3d.registry' in sys.modules:
         importlib.import_module(REGISTRATION_MODULE)
         return

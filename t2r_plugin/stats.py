@@ -13,6 +13,11 @@ A point is inside a referent when it lies in the KITTI camera box (bottom centre
 rotation_y) after the frame's own ``lidar2cam`` of that sensor (boundaries included); nothing
 is re-expressed in another box convention, so the count is the same for every sensor frame.
 
+On VoD detection infos (``t2r create-data --no-prompts``, ``metainfo.dataset == 'VoD'``: one
+sample per frame, no prompts) the statistics that apply are given instead
+(:func:`vod_statistics`): frames, objects (every ``label_2`` object but ``DontCare``), objects
+per frame, objects by class and the mean points per object by class and sensor.
+
 Light: numpy and the standard library (Matplotlib only for the PNG); no torch, no mmdet3d.
 """
 
@@ -182,18 +187,33 @@ def samples_from_root(
     return splits, data_root
 
 
+#: ``metainfo.dataset`` values ``t2r stats`` reads: Talk2Radar infos and VoD detection infos.
+STATS_DATASETS = ('Talk2Radar', 'VoD')
+
+
 def samples_from_infos(paths: Sequence[str]) -> Tuple[Dict[str, List[dict]], str, str]:
-    """``({name: data_list}, data_root, sensor)`` of info files (one entry per file)."""
-    splits, data_root, sensor = {}, None, None
+    """``({name: data_list}, data_root, sensor)`` of info files (one entry per file).
+
+    The files must all be Talk2Radar infos or all VoD detection infos (``metainfo.dataset``);
+    :func:`dataset_statistics` tells them apart by their samples (VoD ones have no prompt).
+    """
+    splits, data_root, sensor, dataset = {}, None, None, None
     for path in paths:
         if not osp.isfile(path):
             raise InvalidInputError(f'{path}: info file not found')
         meta, data_list = load_samples(path)
-        if meta.get('dataset') != 'Talk2Radar':
+        if meta.get('dataset') not in STATS_DATASETS:
             raise InvalidInputError(
-                f'{path}: metainfo.dataset is {meta.get("dataset")!r}, expected "Talk2Radar"'
+                f'{path}: metainfo.dataset is {meta.get("dataset")!r}; t2r stats reads '
+                'Talk2Radar infos and VoD detection infos (t2r create-data [--no-prompts])'
             )
-        name = osp.splitext(osp.basename(path))[0].replace('talk2radar_infos_', '')
+        if dataset is not None and meta['dataset'] != dataset:
+            raise InvalidInputError(
+                f'{path}: a {meta["dataset"]} info file among {dataset} ones; give one kind'
+            )
+        dataset = meta['dataset']
+        name = osp.splitext(osp.basename(path))[0]
+        name = name.replace('talk2radar_infos_', '').replace('vod_infos_', '')
         splits[name] = data_list
         data_root = data_root or meta.get('data_root')
         sensor = sensor or meta.get('sensor')
@@ -323,6 +343,8 @@ def dataset_statistics(
         ``paper``.
     """
     samples = [s for data_list in splits.values() for s in data_list]
+    if samples and all('prompt' not in s for s in samples):  # VoD detection infos
+        return vod_statistics(splits, data_root, sensor, sensors, count_points)
     if not samples:
         raise InvalidInputError(f'{data_root}: the infos hold no prompt')
     sensors = list(sensors) if sensors is not None else point_sensors(data_root, sensor)
@@ -361,6 +383,80 @@ def dataset_statistics(
     if count_points:
         stats['points_per_referent'] = _points_per_referent(labelled, data_root, sensor, sensors)
     return stats
+
+
+def vod_statistics(
+    splits: Dict[str, List[dict]],
+    data_root: str,
+    sensor: str,
+    sensors: Optional[Sequence[str]] = None,
+    count_points: bool = True,
+) -> dict:
+    """The statistics that apply to VoD detection infos (one prompt-less sample per frame).
+
+    Args:
+        splits: ``{split: data_list}`` of ``t2r create-data --no-prompts`` infos.
+        data_root: Root the info paths are relative to.
+        sensor: The sensor of the infos' point paths.
+        sensors: Sensor folders to count points in (default: :func:`point_sensors`).
+        count_points: Count the points in the objects' boxes (reads every point file).
+
+    Returns:
+        A JSON-serialisable dict: ``source`` (with ``dataset='VoD'``), ``splits`` (frames
+        each), ``frames``, ``labelled_frames`` (of ``training/``, which the object figures
+        count), ``objects`` (every labelled object but ``DontCare``, the classes the
+        benchmark ignores included), ``objects_per_frame``, ``objects_by_class`` and
+        ``points_per_object`` (``{sensor: {class: mean}}``).
+    """
+    samples = [s for data_list in splits.values() for s in data_list]
+    sensors = list(sensors) if sensors is not None else point_sensors(data_root, sensor)
+    labelled = [s for s in samples if is_labelled(s)]
+    per_frame = [len(_referents(s)) for s in labelled]
+    classes = Counter(inst['name'] for s in labelled for inst in _referents(s))
+    total = sum(classes.values())
+    stats = dict(
+        source=dict(data_root=data_root, sensor=sensor, dataset='VoD'),
+        splits={name: dict(frames=len(dl)) for name, dl in splits.items()},
+        frames=len({s['frame_id'] for s in samples}),
+        labelled_frames=len(labelled),
+        objects=total,
+        objects_per_frame=dict(_summary(per_frame), histogram=_histogram(per_frame)),
+        objects_by_class={
+            name: dict(count=n, share=round(n / total, 4) if total else 0.0)
+            for name, n in sorted(classes.items(), key=lambda kv: (-kv[1], kv[0]))
+        },
+    )
+    if count_points:
+        stats['points_per_object'] = _points_per_referent(labelled, data_root, sensor, sensors)
+    return stats
+
+
+def format_vod_tables(stats: dict) -> str:
+    """The statistics of :func:`vod_statistics` as terminal tables."""
+    src, opf = stats['source'], stats['objects_per_frame']
+    lines = [
+        f'VoD statistics of {src["data_root"]} ({src["sensor"]}): detection infos without '
+        "prompts, so no prompt, referent or word figures (those are Talk2Radar's)",
+        '  splits: ' + ', '.join(f'{k} {v["frames"]} frames' for k, v in stats['splits'].items()),
+        f'  frames {stats["frames"]} (labelled {stats["labelled_frames"]}), objects '
+        f'{stats["objects"]} (DontCare regions left out), per labelled frame '
+        f'{_fmt(opf["mean"])} (min {_fmt(opf["min"])}, max {_fmt(opf["max"])})',
+        '',
+        f'  {"objects by class":<20}{"count":>10}{"share":>8}',
+    ]
+    names = [c for c in PAPER_CLASSES if c in stats['objects_by_class']]
+    names += [c for c in stats['objects_by_class'] if c not in names]
+    for name in names:
+        row = stats['objects_by_class'][name]
+        lines.append(f'  {name:<20}{row["count"]:>10}{100 * row["share"]:>7.1f}%')
+    points = stats.get('points_per_object')
+    if points:
+        lines += ['', '  mean points per object']
+        lines.append(f'  {"sensor":<24}' + ''.join(f'{n[:14]:>16}' for n in names))
+        for sensor, row in points.items():
+            cells = ''.join(f'{_fmt(row["mean"].get(n)):>16}' for n in names)
+            lines.append(f'  {row["row"] + " (" + sensor + ")":<24}' + cells)
+    return '\n'.join(lines)
 
 
 def _points_per_referent(
@@ -411,6 +507,8 @@ def _classes_in_order(stats: dict) -> List[str]:
 
 def format_tables(stats: dict) -> str:
     """The statistics as terminal tables, with the paper's figures beside them."""
+    if stats['source'].get('dataset') == 'VoD':
+        return format_vod_tables(stats)
     paper = stats['paper']
     lines = [
         f'Talk2Radar statistics of {stats["source"]["data_root"]} ({stats["source"]["sensor"]})'

@@ -14,6 +14,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--gt-labels', required=True, help='folder of ground-truth label_2 files')
     p.add_argument('--pred-labels', required=True, help='folder of predicted label files')
     p.add_argument('--json', default=None, help='write every figure to this JSON file')
+    p.add_argument(
+        '--devkit',
+        choices=('repository', 'pypi-1.0.3'),
+        default='repository',
+        help='which VoD devkit to reproduce: its repository (default) or the PyPI vod-tudelft '
+        "1.0.3, which adds +0.01 to detections' yaw and image boxes (docs/evaluation.md)",
+    )
     p.set_defaults(func=run)
 
 
@@ -41,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     check_label_folders(args.gt_labels, args.pred_labels)
     if args.json:
         check_output_file(args.json, '--json file')
-    results = evaluate_label_folders(args.gt_labels, args.pred_labels)
+    results = evaluate_label_folders(args.gt_labels, args.pred_labels, devkit=args.devkit)
     print(format_table(results))
     if args.json:
         atomic_write_json(args.json, results)

@@ -13,7 +13,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         'stats',
         help="dataset statistics (the paper's tables and figure) of a release folder or infos",
         description='Prompts, frames, referents per prompt and by class, points per referent by '
-        "class and sensor, prompt length and tags, with the paper's figures beside them.",
+        "class and sensor, prompt length and tags, with the paper's figures beside them; on VoD "
+        'detection infos (create-data --no-prompts): frames, objects by class and points per '
+        'object.',
     )
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument('--root', help='dataset root (Talk2Radar/VoD release layout)')
@@ -60,6 +62,14 @@ def run(args: argparse.Namespace) -> int:
         sensor = args.sensor
     else:
         splits, data_root, sensor = samples_from_infos(args.infos)
+        samples = [s for data_list in splits.values() for s in data_list]
+        if args.png and samples and all('prompt' not in s for s in samples):
+            from t2r_plugin.errors import InvalidInputError
+
+            raise InvalidInputError(
+                f'{args.png}: --png draws the Talk2Radar prompt distributions; VoD detection '
+                'infos have no prompts (leave out --png)'
+            )
     stats = dataset_statistics(
         splits, data_root, sensor, sensors=args.point_sensors, count_points=not args.no_points
     )

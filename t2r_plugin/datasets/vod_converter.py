@@ -319,8 +319,12 @@ def convert_split(
         )
         for key in needed:
             if key in present and not present[key]:
+                hint = ''
+                if key == 'prompt' and not osp.isdir(osp.dirname(files[key])):
+                    # the VoD release itself: Talk2Radar's prompt/ folders were not added
+                    hint = '; no prompt/ folder: for plain VoD detection use --no-prompts'
                 raise InvalidInputError(
-                    f'{files[key]}: {_WHAT[key]} file not found (frame {frame_id})'
+                    f'{files[key]}: {_WHAT[key]} file not found (frame {frame_id}){hint}'
                 )
         check_points_file(files['velodyne'], num_feats, full=validate_points)
         calib = read_calib(files['calib'])

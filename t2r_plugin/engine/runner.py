@@ -16,17 +16,23 @@ info file it could not find (call ``RUNNERS.build(cfg)`` or ``Talk2RadarRunner.f
 
 Before training, validating or testing, the runner checks that the info files of the loaders
 it is about to use exist, and names the config key and the path when one does not.
+
+When it is built, it checks the keys of ``train_cfg`` / ``val_cfg`` / ``test_cfg`` against the
+arguments of the loop class they select, so that e.g. ``train_cfg.max_iters`` on an epoch-based
+config fails at once with one line naming the keys that loop takes (mmengine would raise a
+``TypeError`` only once the model and data are built and training starts).
 """
 
 from __future__ import annotations
 
 import copy
+import inspect
 import os.path as osp
-from typing import Iterator, List, Sequence, Tuple
+from typing import Iterator, List, Optional, Sequence, Tuple
 
 from mmengine.config import Config
-from mmengine.registry import RUNNERS
-from mmengine.runner import Runner
+from mmengine.registry import LOOPS, RUNNERS, DefaultScope
+from mmengine.runner import EpochBasedTrainLoop, IterBasedTrainLoop, Runner, TestLoop, ValLoop
 
 from t2r_plugin.errors import InvalidInputError
 
@@ -85,6 +91,79 @@ def apply_data_root(cfg: Config) -> List[str]:
     return given
 
 
+def plugin_description() -> str:
+    """``t2r-plugin <version> from <folder of the package>``: the copy of the plugin in use."""
+    import t2r_plugin
+
+    return f't2r-plugin {t2r_plugin.__version__} from {osp.dirname(t2r_plugin.__file__)}'
+
+
+#: Loop config key -> (the loop mmengine builds without ``type``, what the runner passes itself).
+_LOOP_KEYS = {
+    'train_cfg': (None, ('runner', 'dataloader')),
+    'val_cfg': (ValLoop, ('runner', 'dataloader', 'evaluator')),
+    'test_cfg': (TestLoop, ('runner', 'dataloader', 'evaluator')),
+}
+
+
+def _loop_class(key: str, loop_cfg: dict, scope: Optional[str]):
+    """The class a loop config selects, as mmengine's ``Runner.build_*_loop`` chooses it."""
+    if 'type' not in loop_cfg:
+        if key == 'train_cfg':
+            return EpochBasedTrainLoop if loop_cfg.get('by_epoch', True) else IterBasedTrainLoop
+        return _LOOP_KEYS[key][0]
+    loop_type = loop_cfg['type']
+    if inspect.isclass(loop_type):
+        return loop_type
+    if not isinstance(loop_type, str):
+        return None
+    if scope is None:
+        return LOOPS.get(loop_type)
+    with DefaultScope.overwrite_default_scope(scope):
+        return LOOPS.get(loop_type)
+
+
+def check_loop_keys(cfg: Config) -> None:
+    """Refuse ``train_cfg`` / ``val_cfg`` / ``test_cfg`` keys their loop does not take.
+
+    Args:
+        cfg: The merged config. Loops whose class cannot be resolved, or that take
+            ``**kwargs``, are not checked.
+
+    Raises:
+        ValueError: One line naming the config key, the loop, the keys it does not take and
+            the keys it takes (with the short-run recipe for an epoch-based training loop).
+    """
+    scope = cfg.get('default_scope')
+    for key, (_, passed) in _LOOP_KEYS.items():
+        loop_cfg = cfg.get(key)
+        if not isinstance(loop_cfg, dict):
+            continue
+        cls = _loop_class(key, loop_cfg, scope)
+        if cls is None:
+            continue
+        params = inspect.signature(cls.__init__).parameters
+        if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            continue
+        accepted = [n for n in params if n not in ('self', *passed)]
+        meta = ('type', 'by_epoch') if key == 'train_cfg' else ('type',)
+        unknown = [k for k in loop_cfg if k not in accepted and k not in meta]
+        if not unknown:
+            continue
+        hint = ''
+        if cls is EpochBasedTrainLoop or (
+            inspect.isclass(cls) and issubclass(cls, EpochBasedTrainLoop)
+        ):
+            hint = (
+                '; for a short run of an epoch-based config use train_cfg.max_epochs=1 '
+                'train_dataloader.dataset.indices=N (docs/training.md)'
+            )
+        raise ValueError(
+            f'{key}: {cls.__name__} takes no {", ".join(unknown)}; its keys are '
+            f'{", ".join(meta + tuple(accepted))}{hint}'
+        )
+
+
 def missing_info_files(loaders: Sequence[Tuple[str, object]], from_top: Sequence[str] = ()):
     """A message for every local info file of ``loaders`` that does not exist.
 
@@ -122,6 +201,9 @@ def missing_info_files(loaders: Sequence[Tuple[str, object]], from_top: Sequence
 class Talk2RadarRunner(Runner):
     """mmengine's ``Runner`` that passes the top-level ``data_root`` to the loaders' datasets.
 
+    It also refuses loop-config keys the configured loops do not take, before building
+    anything (:func:`check_loop_keys`).
+
     Registered in mmengine's root ``RUNNERS``, where mmdet3d's tools and ``RUNNERS.build``
     look before any default scope is set. Configs select it with
     ``runner_type = 'Talk2RadarRunner'`` (the Talk2Radar dataset base does); see the module
@@ -141,10 +223,32 @@ class Talk2RadarRunner(Runner):
             The runner.
         """
         cfg = copy.deepcopy(cfg)
+        check_loop_keys(cfg)
         keys = apply_data_root(cfg)
         runner = super().from_cfg(cfg)
         runner._data_root_keys = tuple(keys)
         return runner
+
+    def _log_env(self, env_cfg: dict) -> None:
+        """The environment block of mmengine, with a line naming the plugin's copy in use.
+
+        ``Plugin: t2r-plugin <version> from <path>``: an installed copy or a clone on
+        ``PYTHONPATH``.
+        """
+        from mmengine.runner import runner as runner_module
+
+        collect = runner_module.collect_env
+
+        def collect_env():
+            env = collect()
+            env['Plugin'] = plugin_description()
+            return env
+
+        runner_module.collect_env = collect_env  # looked up by name in Runner._log_env
+        try:
+            super()._log_env(env_cfg)
+        finally:
+            runner_module.collect_env = collect
 
     def _check_info_files(self, names: Sequence[str]) -> None:
         """Raise for every missing info file of the named loaders (``train``, ``val``...)."""

@@ -168,3 +168,28 @@ def test_a_missing_label_file_names_the_file(vod_set, tmp_path):
     with pytest.raises(InvalidInputError, match=rf'{label}: label file not found'):
         create_info_files(data.root, 'radar_5frames', str(tmp_path / 'out'), with_prompts=False)
     assert not osp.exists(tmp_path / 'out')  # nothing written
+
+
+def test_vod_release_converted_with_prompts_points_at_no_prompts(vod_set, tmp_path, capsys):
+    """The VoD release as downloaded (no Talk2Radar prompt/ folders) and no --no-prompts."""
+    out = str(tmp_path / 'out')
+    code = main(['create-data', '--root', vod_set.root, '--sensor', 'radar_5frames', '--out', out])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert 'prompt file not found' in err[0]
+    assert err[0].endswith('no prompt/ folder: for plain VoD detection use --no-prompts')
+    assert not osp.exists(out)
+
+
+def test_a_missing_prompt_file_in_a_prompt_folder_gets_no_vod_hint(release_root, tmp_path):
+    """The Talk2Radar release (a prompt/ folder) missing one prompt file: no --no-prompts hint."""
+    import shutil
+
+    root = str(tmp_path / 'release')
+    shutil.copytree(osp.join(release_root.root, 'radar'), osp.join(root, 'radar'))
+    prompt_dir = osp.join(root, 'radar', 'training', 'prompt')
+    frame = release_root.split_ids('train')[0]
+    os.remove(osp.join(prompt_dir, frame + '.txt'))
+    with pytest.raises(InvalidInputError, match=f'{frame}.txt: prompt file not found') as err:
+        create_info_files(root, 'radar', str(tmp_path / 'out'))
+    assert '--no-prompts' not in str(err.value)

@@ -96,6 +96,14 @@ def test_the_closing_line_shows_the_headline_figures(short_run):
     assert 'by prompt type' in short_run['log'] and 'by depth' in short_run['log']
 
 
+def test_the_environment_block_names_the_plugin_copy_that_runs(short_run):
+    import t2r_plugin
+
+    block = short_run['log'].split('System environment:', 1)[1].split('Runtime environment:')[0]
+    folder = osp.dirname(t2r_plugin.__file__)
+    assert f'    Plugin: t2r-plugin {t2r_plugin.__version__} from {folder}\n' in block
+
+
 def test_short_loops_show_progress(short_run):
     log = short_run['log']
     runner = short_run['runner']

@@ -94,6 +94,7 @@ def test_metric_equals_official_devkit_on_written_files(tmp_path):
         gt_label_dir=gt_dir,
         breakdowns=(),
         metrics=('3d', 'bev', '2d', 'aos'),
+        devkit='pypi-1.0.3',  # the devkit installed in the test run
     )
     devkit = run_devkit(gt_dir, pred_dir)
     assert_same({k[len('Talk2Radar/') :]: v for k, v in res.items()}, devkit)

@@ -1,6 +1,7 @@
 """Our VoD evaluation equals the official devkit (vod-tudelft) on randomised label folders.
 
-The devkit runs for real on the same files. Its public entry point returns the 11-point
+The devkit installed in the test run (PyPI ``vod-tudelft`` 1.0.3) runs for real on the same
+files, against ``devkit='pypi-1.0.3'``. Its public entry point returns the 11-point
 figures; the 2D AP and the 40-point figures it computes alongside are captured from its
 ``do_eval`` (:func:`t2r_plugin.testing.run_vod_devkit`).
 """
@@ -44,7 +45,7 @@ def test_equals_official_devkit(tmp_path, seed, num_frames, wrong_class, small, 
     frames = random_label_frames(seed, num_frames, wrong_class, small, duplicate)
     gt_dir, pred_dir = write_label_folders(str(tmp_path), frames)
     devkit = run_devkit(gt_dir, pred_dir)
-    ours = evaluate_label_folders(gt_dir, pred_dir, metrics=ALL_METRICS)
+    ours = evaluate_label_folders(gt_dir, pred_dir, metrics=ALL_METRICS, devkit='pypi-1.0.3')
     assert_same(ours, devkit)
     # the fixture is not trivial: something is detected and something is missed
     values = np.array(list(devkit.values()))
@@ -67,6 +68,6 @@ def test_equals_devkit_with_unknown_names_and_one_class_only(tmp_path):
     gt_dir, pred_dir = write_label_folders(str(tmp_path), renamed)
     devkit = run_devkit(gt_dir, pred_dir)
     with pytest.warns(UserWarning, match='unknown to the VoD benchmark'):
-        ours = evaluate_label_folders(gt_dir, pred_dir, metrics=ALL_METRICS)
+        ours = evaluate_label_folders(gt_dir, pred_dir, metrics=ALL_METRICS, devkit='pypi-1.0.3')
     assert_same(ours, devkit)
     assert ours['num_unknown_pred_names'] > 0

@@ -97,7 +97,13 @@ def test_equals_the_official_devkit_on_the_files_it_writes(vod_with_other_classe
     ann_file = vod_with_other_classes['train']
     ds, samples = detections(ann_file)
     gt_dir, pred_dir = str(tmp_path / 'gt'), str(tmp_path / 'pred')
-    res = evaluate(samples, ann_file=ann_file, gt_label_dir=gt_dir, pred_label_dir=pred_dir)
+    res = evaluate(
+        samples,
+        ann_file=ann_file,
+        gt_label_dir=gt_dir,
+        pred_label_dir=pred_dir,
+        devkit='pypi-1.0.3',  # the devkit installed in the test run
+    )
     frame_ids = [ds.get_data_info(i)['frame_id'] for i in range(len(ds))]
     assert sorted(os.listdir(gt_dir)) == sorted(f + '.txt' for f in frame_ids)
     # the ground truth written is every object of each frame: label_2 as it is

@@ -155,3 +155,34 @@ def test_fresh_process_loads_a_checkpoint_before_any_history_buffer(tmp_path):
     """)
     proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True)
     assert 'LOADED 3' in proc.stdout, proc.stderr[-2000:]
+
+
+def test_plain_plugin_import_then_load_checkpoint_in_a_fresh_process(tmp_path):
+    """``import t2r_plugin`` (light, nothing registered) then mmengine's ``load_checkpoint``.
+
+    The checkpoint is an ordinary one written by mmengine's Runner (numpy arrays and scalars in
+    its meta and message hub); the process touches no registry and imports no mmdet3d.
+    """
+    runner = make_runner(tmp_path, max_iters=3)
+    runner.train()
+    script = textwrap.dedent(f"""
+        import sys
+        import t2r_plugin
+        import torch
+        from mmengine.runner.checkpoint import load_checkpoint
+        model = torch.nn.Module()
+        model.linear = torch.nn.Linear(4, 1)
+        state = load_checkpoint(model, {str(tmp_path / 'iter_3.pth')!r}, map_location='cpu')
+        print('LOADED', state['meta']['iter'])
+        print('REGISTERED', 't2r_plugin.registration' in sys.modules, 'mmdet3d' in sys.modules)
+    """)
+    proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True)
+    assert 'LOADED 3' in proc.stdout, proc.stderr[-2000:]
+    assert 'REGISTERED False False' in proc.stdout  # the import stayed light
+    # the same process without the plugin is refused: the allowlist made the difference
+    proc = subprocess.run(
+        [sys.executable, '-c', script.replace('import t2r_plugin\n', '')],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode != 0 and 'Weights only load failed' in proc.stderr

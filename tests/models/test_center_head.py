@@ -134,3 +134,24 @@ def test_small_final_conv_init_starts_at_the_heatmap_prior(std, bounded):
         assert heat_loss < 100
     else:  # mmdet3d's Kaiming fan-out init: logits far from the prior
         assert float((heat + 2.19).abs().max()) > 2
+
+
+def test_authors_init_leaves_the_task_heads_as_built():
+    """``init_task_heads=False``: stock mmdet3d's / the authors' fork's behaviour."""
+    torch.manual_seed(0)
+    cfg = head_cfg(with_vel=False)
+    cfg['init_task_heads'] = False
+    head = MODELS.build(cfg)
+    built = {k: v.clone() for k, v in head.task_heads.state_dict().items()}
+    head.init_weights()
+    after = head.task_heads.state_dict()
+    assert all(torch.equal(built[k], after[k]) for k in built)
+    for task_head in head.task_heads:  # no heatmap prior: PyTorch's default conv bias
+        assert not torch.allclose(task_head.heatmap[-1].bias, torch.tensor(-2.19))
+    # stock mmdet3d's CenterHead never applies the heatmap prior either
+    stock = MODELS.build(head_cfg(with_vel=True))
+    stock_built = {k: v.clone() for k, v in stock.task_heads.state_dict().items()}
+    stock.init_weights()
+    assert all(torch.equal(stock_built[k], v) for k, v in stock.task_heads.state_dict().items())
+    for task_head in stock.task_heads:
+        assert not torch.allclose(task_head.heatmap[-1].bias, torch.tensor(-2.19))

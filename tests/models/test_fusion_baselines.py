@@ -94,3 +94,28 @@ def test_clear_errors():
         HadamardFusion(8, 16)(torch.randn(2, 8, 3, 3), random_text_features(1))
     with pytest.raises(ValueError, match=r'\(B, 8, H, W\)'):
         CrossAttentionFusion(8, 16, num_heads=2)(torch.randn(2, 4, 3, 3), random_text_features(2))
+
+
+def test_contributing_swap_example_replaces_the_ggf_stage(tmp_path):
+    """CONTRIBUTING's "swap the fusion module" config, as written (its base made absolute)."""
+    from pathlib import Path
+
+    from mmengine.config import Config
+
+    repo = Path(__file__).resolve().parents[2]
+    text = (repo / 'CONTRIBUTING.md').read_text()
+    block = text[text.index('replace the stage\n') :].split('```python\n', 1)[1].split('```')[0]
+    example = '\n'.join(line[3:] if line.startswith('   ') else line for line in block.split('\n'))
+    assert '_delete_=True' in example
+    base = example.split("_base_ = ['", 1)[1].split("'", 1)[0]
+    path = tmp_path / 'my_hdp.py'
+    path.write_text(example.replace(base, str(repo / base)))
+    cfg = Config.fromfile(str(path))
+    assert dict(cfg.model.fusion.stage) == dict(type='HadamardFusion')
+    sizes = dict(in_channels=[64, 128, 256], text_channels=384)  # what the detector passes
+    fusion = MODELS.build(dict(cfg.model.fusion, **sizes))  # builds: no GGF keys left over
+    assert all(isinstance(f, HadamardFusion) for f in fusion.fusions)
+    # without _delete_ the stage keeps GGF's keys, and building fails on them
+    path.write_text(example.replace(base, str(repo / base)).replace('_delete_=True, ', ''))
+    with pytest.raises(TypeError, match="unexpected keyword argument 'k'"):
+        MODELS.build(dict(Config.fromfile(str(path)).model.fusion, **sizes))

@@ -162,3 +162,92 @@ def test_hub_ids_are_resolved_as_transformers_does(tiny_albert, tmp_path, monkey
     assert type(enc.encoder).__name__ == 'AlbertModel'
     by_path = HFTextEncoder(str(tiny_albert), cache_size=0)
     assert torch.equal(enc(PROMPTS[:1]).tokens, by_path(PROMPTS[:1]).tokens)
+
+
+class CountingServer:
+    """A TCP server on 127.0.0.1 that counts connections and closes each at once: a hub
+    endpoint that is there but never answers HTTP (what a blocked network looks like)."""
+
+    def __init__(self):
+        import socket
+        import threading
+
+        self.sock = socket.socket()
+        self.sock.bind(('127.0.0.1', 0))
+        self.sock.listen(16)
+        self.sock.settimeout(0.2)
+        self.url = f'http://127.0.0.1:{self.sock.getsockname()[1]}'
+        self.connections = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _serve(self):
+        while not self._stop.is_set():
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                continue
+            self.connections += 1
+            conn.close()
+
+    def close(self):
+        self._stop.set()
+        self._thread.join()
+        self.sock.close()
+
+
+def run_offline_hub(cache, code, endpoint):
+    """``code`` in a fresh process whose hub endpoint is ``endpoint`` (downloads not turned off)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith(('HF_', 'TRANSFORMERS_'))}
+    env.update(HF_HUB_CACHE=str(cache), HF_ENDPOINT=endpoint, HF_HUB_DISABLE_TELEMETRY='1')
+    return subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, env=env, timeout=300
+    )
+
+
+BUILD = (
+    'import t2r_plugin.registration\n'
+    'from mmdet3d.registry import MODELS\n'
+    "enc = MODELS.build(dict(type='HFTextEncoder', model_name_or_path={name!r}, cache_size=0))\n"
+    "print('BUILT', type(enc.encoder).__name__)\n"
+)
+
+
+def test_unreachable_hub_fails_after_one_try_with_the_hint_last(tmp_path):
+    """Not cached, hub unreachable, downloads not turned off: one request, then the hint as
+    the last line of the output and as an ERROR log record."""
+    server = CountingServer()
+    try:
+        proc = run_offline_hub(tmp_path / 'hub', BUILD.format(name=PAPER_TEXT_MODEL), server.url)
+    finally:
+        server.close()
+    assert proc.returncode != 0
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith('FileNotFoundError') and f'{PAPER_TEXT_MODEL!r} not found' in last
+    assert f'{server.url} is unreachable' in last and OFFLINE_CONFIG in last
+    records = [x for x in (proc.stdout + proc.stderr).splitlines() if ' - ERROR - ' in x]
+    assert records and f'Text model {PAPER_TEXT_MODEL!r} not found' in records[0]
+    assert server.connections == 1  # one try, no retries
+
+
+def test_unreachable_hub_still_loads_a_cached_model(tiny_albert, tmp_path):
+    cache = tmp_path / 'hub'
+    repo = cache / 'models--someone--tiny-albert'
+    snapshot = repo / 'snapshots' / ('0' * 40)
+    snapshot.mkdir(parents=True)
+    for f in tiny_albert.iterdir():
+        (snapshot / f.name).write_bytes(f.read_bytes())
+    (repo / 'refs').mkdir()
+    (repo / 'refs' / 'main').write_text('0' * 40)
+    server = CountingServer()
+    try:
+        proc = run_offline_hub(cache, BUILD.format(name='someone/tiny-albert'), server.url)
+    finally:
+        server.close()
+    assert 'BUILT AlbertModel' in proc.stdout, proc.stderr[-3000:]
+    assert server.connections == 1

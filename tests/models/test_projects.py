@@ -284,3 +284,25 @@ def test_t_radarnet_trains_and_predicts_per_prompt_on_the_real_pipeline(syntheti
         assert out.metainfo['prompt_id'] == info['prompt_id']
         assert out.metainfo['prompt'] == info['prompt']
         assert len(out.pred_instances_3d.scores_3d) > 0
+
+
+def test_authors_text_vector_config_gates_with_the_pooler_output(tiny_albert):
+    """The `ggf-pooler` config: GGF reads ALBERT's pooler_output (the authors' code), not a
+    mean (what ``text_pool='pooled'`` alone gives) and not the paper's max over the tokens."""
+    path = PROJECT / 'configs' / f't-radarnet_pillar016_second_dfpn_ggf-pooler_{PAPER}-radar5.py'
+    cfg = use_text_model(Config.fromfile(str(path)), tiny_albert)
+    paper = Config.fromfile(str(MAIN))
+    assert cfg.model.fusion.stage.text_pool == 'pooled'
+    assert paper.model.fusion.stage.text_pool == 'max'
+    model = MODELS.build(cfg.model)
+    enc = model.text_encoder
+    prompts = ['the car on the left', 'a cyclist 10 m ahead moving away']
+    feats = enc(prompts)
+    ids, mask = enc.tokenizer(prompts, enc.device)
+    with torch.no_grad():
+        out = enc.encoder(input_ids=ids, attention_mask=mask.long())
+    assert torch.allclose(feats.pooled, out.pooler_output)
+    for stage in model.text_fusion.fusions:  # every GGF stage gates with it
+        assert torch.allclose(stage.sentence_vector(feats), out.pooler_output)
+    mean = (out.last_hidden_state * mask[..., None]).sum(1) / mask.sum(1, keepdim=True)
+    assert not torch.allclose(feats.pooled, mean, atol=1e-3)

@@ -172,3 +172,38 @@ def test_distributions_picture(synthetic_set, tmp_path):
     # bars are drawn: a good share of the picture is the bar colour, not background
     bars = (np.abs(pixels.astype(int) - [0x3B, 0x6E, 0xA8]).sum(-1) < 30).mean()
     assert bars > 0.03
+
+
+def test_vod_infos_give_the_statistics_that_apply(vod_set, capsys, tmp_path):
+    """VoD detection infos (no prompts): frames, objects by class, points per object."""
+    from t2r_plugin.cli import main
+    from t2r_plugin.io.kitti import read_label_file
+
+    paths = [vod_set.infos[s] for s in ('train', 'val')]
+    out = str(tmp_path / 'vod_stats.json')
+    assert main(['stats', '--infos', *paths, '--json', out]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith('VoD statistics of') and 'objects by class' in printed
+    stats = json.loads(open(out).read())
+    assert stats['source']['dataset'] == 'VoD' and 'prompts' not in stats
+    # every label_2 object of the frames but DontCare, counted from the label files themselves
+    expected = Counter()
+    for split in ('train', 'val'):
+        for frame in vod_set.split_ids(split):
+            label = osp.join(vod_set.frame_dir('label_2'), frame + '.txt')
+            expected.update(o.name for o in read_label_file(label) if o.name != 'DontCare')
+    assert {k: v['count'] for k, v in stats['objects_by_class'].items()} == dict(expected)
+    assert stats['objects'] == sum(expected.values())
+    assert stats['frames'] == len(vod_set.split_ids('train')) + len(vod_set.split_ids('val'))
+    radar = stats['points_per_object']['radar_5frames']
+    assert radar['referents'] == stats['objects'] and radar['mean']
+    # --png draws prompt distributions: refused in one line, before any work
+    code = main(['stats', '--infos', *paths, '--png', str(tmp_path / 'x.png')])
+    assert code == 2 and 'VoD detection infos have no prompts' in capsys.readouterr().err
+
+
+def test_mixed_info_kinds_are_refused(vod_set, synthetic_set):
+    from t2r_plugin.errors import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match='among'):
+        samples_from_infos([synthetic_set.infos['train'], vod_set.infos['train']])

@@ -1,7 +1,7 @@
 """View-of-Delft evaluation, vectorised: 3D / BEV AP (11 and 40 recall points) and AOS.
 
-It reproduces the official devkit (PyPI ``vod-tudelft``, ``vod.evaluation.Evaluation``, a
-fork of the KITTI python evaluation) figure for figure, including its conventions:
+It reproduces the official devkit (``vod.evaluation.Evaluation``, a fork of the KITTI python
+evaluation) figure for figure, including its conventions:
 
 * classes Car, Pedestrian, Cyclist; IoU thresholds 0.5 / 0.25 / 0.25 for BEV and 3D; AOS is
   scored on image-box matches at IoU 0.7 / 0.5 / 0.5;
@@ -10,8 +10,14 @@ fork of the KITTI python evaluation) figure for figure, including its convention
   detections (of any class) with an image box height < 40 px are ignored;
 * the driving corridor keeps camera ``-4 <= x <= 4`` and ``z <= 25`` m for ground truth and
   detections alike; ``DontCare`` image regions absorb unmatched detections (AOS only);
-* the devkit's small offsets: detections' yaw is increased by 0.01 rad in BEV/3D overlaps and
-  their image boxes by 0.01 px in image overlaps; BEV and 3D IoUs are rounded to float32.
+* BEV and 3D IoUs are rounded to float32, like the devkit's float32 kernels.
+
+Two versions of the devkit differ (``devkit=``, :data:`DEVKITS`): ``'repository'`` (the
+default) is the devkit's repository (github.com/tudelft-iv/view-of-delft-dataset since commit
+ae5a21e, Dec 2022, "remove debugging changes to the eval script. fixes issue #26");
+``'pypi-1.0.3'`` is the PyPI package ``vod-tudelft`` 1.0.3, which still has those debugging
+offsets: detections' yaw is increased by 0.01 rad in the BEV / 3D overlaps and their image
+boxes by 0.01 px in the image overlaps.
 
 Instead of the devkit's per-threshold, per-frame loops it runs the greedy assignment for all
 frames at once, on the few (detection, ground truth) pairs that pass the IoU threshold, and once
@@ -62,6 +68,12 @@ MIN_HEIGHT = 40.0  # px
 MAX_OCCLUSION = 4
 NUM_SAMPLE_POINTS = 41
 _NO_DETECTION = -10000000.0  # the devkit's initial best score
+#: The devkit versions whose figures can be reproduced (see the module docstring).
+DEVKITS = ('repository', 'pypi-1.0.3')
+#: The default: the devkit's repository, without the debugging offsets of PyPI 1.0.3.
+DEFAULT_DEVKIT = 'repository'
+#: Offsets the PyPI ``vod-tudelft`` 1.0.3 adds to detections: (yaw in rad, image box in px).
+_DEVKIT_OFFSETS = {'repository': (0.0, 0.0), 'pypi-1.0.3': (0.01, 0.01)}
 #: Class names of VoD and KITTI label files (lower case); others are reported as unknown.
 _KNOWN_NAMES = frozenset(n.lower() for n in KNOWN_CLASS_NAMES)
 
@@ -113,6 +125,13 @@ DEPTH_BINS: Tuple[Tuple[float, Optional[float]], ...] = (
     (40, 50),
     (50, None),
 )
+
+
+def check_devkit(devkit: str) -> str:
+    """Return ``devkit`` if it names one of :data:`DEVKITS`, else raise a one-line error."""
+    if devkit not in DEVKITS:
+        raise ValueError(f'devkit must be one of {DEVKITS}, got {devkit!r}')
+    return devkit
 
 
 def depth_bin_area(z_min: float, z_max: Optional[float]) -> EvalArea:
@@ -277,9 +296,18 @@ class VoDEvaluator:
         gt_annos: Per-frame ground-truth annotations (``score`` unused).
         dt_annos: Per-frame detections, aligned with ``gt_annos`` (an empty annotation for a
             frame without detections).
+        devkit: Which devkit's figures to reproduce, one of :data:`DEVKITS`: ``'repository'``
+            (default) or ``'pypi-1.0.3'`` (with its +0.01 yaw and image-box offsets).
     """
 
-    def __init__(self, gt_annos: Sequence[Annotation], dt_annos: Sequence[Annotation]):
+    def __init__(
+        self,
+        gt_annos: Sequence[Annotation],
+        dt_annos: Sequence[Annotation],
+        devkit: str = DEFAULT_DEVKIT,
+    ):
+        self.devkit = check_devkit(devkit)
+        self._yaw_offset, self._box_offset = _DEVKIT_OFFSETS[devkit]
         if len(gt_annos) != len(dt_annos):
             raise ValueError(
                 f'{len(gt_annos)} ground-truth frames but {len(dt_annos)} detection frames'
@@ -316,7 +344,7 @@ class VoDEvaluator:
             return self._overlap_cache[metric]
         gt, dt, pd, pg = self.gt, self.dt, self.pair_dt, self.pair_gt
         if metric == 'aos':
-            out = _image_overlap(dt.bbox[pd] + 0.01, gt.bbox[pg], union=True)
+            out = _image_overlap(dt.bbox[pd] + self._box_offset, gt.bbox[pg], union=True)
         else:
             inter = self._bev_intersections()
             if metric == 'bev':
@@ -345,10 +373,9 @@ class VoDEvaluator:
         if 'inter' in self._overlap_cache:
             return self._overlap_cache['inter']
         gt, dt, pd, pg = self.gt, self.dt, self.pair_dt, self.pair_gt
-        # the devkit's BEV box: (x, z, l, w, ry), detections turned by +0.01 rad
-        dt_bev = np.stack(
-            [dt.loc[pd, 0], dt.loc[pd, 2], dt.dims[pd, 0], dt.dims[pd, 2], dt.ry[pd] + 0.01], axis=1
-        )
+        # the devkit's BEV box: (x, z, l, w, ry); PyPI 1.0.3 turns detections by +0.01 rad
+        dt_ry = dt.ry[pd] + self._yaw_offset
+        dt_bev = np.stack([dt.loc[pd, 0], dt.loc[pd, 2], dt.dims[pd, 0], dt.dims[pd, 2], dt_ry], 1)
         gt_bev = np.stack(
             [gt.loc[pg, 0], gt.loc[pg, 2], gt.dims[pg, 0], gt.dims[pg, 2], gt.ry[pg]], axis=1
         )
@@ -649,9 +676,10 @@ def evaluate_annotations(
     dt_annos: Sequence[Annotation],
     areas: Sequence[EvalArea] = (ENTIRE_AREA, DRIVING_CORRIDOR),
     metrics: Sequence[str] = METRICS,
+    devkit: str = DEFAULT_DEVKIT,
 ) -> Dict[str, float]:
-    """VoD figures for aligned per-frame annotations; see :meth:`VoDEvaluator.evaluate`."""
-    return VoDEvaluator(gt_annos, dt_annos).evaluate(areas=areas, metrics=metrics)
+    """VoD figures for aligned per-frame annotations; see :class:`VoDEvaluator`."""
+    return VoDEvaluator(gt_annos, dt_annos, devkit=devkit).evaluate(areas=areas, metrics=metrics)
 
 
 # --------------------------------------------------------------------------- label folders
@@ -690,6 +718,7 @@ def evaluate_label_folders(
     pred_dir: str,
     frame_ids: Optional[Sequence[str]] = None,
     metrics: Sequence[str] = METRICS,
+    devkit: str = DEFAULT_DEVKIT,
 ) -> Dict[str, Union[float, int]]:
     """Evaluate a folder of predicted KITTI label files against a ground-truth folder.
 
@@ -702,6 +731,7 @@ def evaluate_label_folders(
         pred_dir: Folder of predicted label files with the same names.
         frame_ids: Optional subset of frame ids (file names without ``.txt``).
         metrics: Any of ``3d``, ``bev``, ``2d``, ``aos`` (:meth:`VoDEvaluator.evaluate`).
+        devkit: ``'repository'`` (default) or ``'pypi-1.0.3'`` (:class:`VoDEvaluator`).
 
     Returns:
         The figures of :meth:`VoDEvaluator.evaluate` for both areas, plus ``num_frames``,
@@ -712,6 +742,7 @@ def evaluate_label_folders(
         InvalidInputError: Missing or empty folders, malformed lines (file and line number),
             NaN values, predictions for frames without ground truth, unknown ``frame_ids``.
     """
+    check_devkit(devkit)
     gt_files = _label_files(gt_dir, 'ground-truth')
     pred_files = _label_files(pred_dir, 'prediction')
     if frame_ids is None:
@@ -755,7 +786,7 @@ def evaluate_label_folders(
             EvaluationWarning,
             stacklevel=2,
         )
-    evaluator = VoDEvaluator(gt_annos, dt_annos)
+    evaluator = VoDEvaluator(gt_annos, dt_annos, devkit=devkit)
     results: Dict[str, Union[float, int]] = dict(evaluator.evaluate(metrics=metrics))
     results.update(
         num_frames=len(frames),

@@ -35,7 +35,9 @@ from t2r_plugin.evaluation.functional.label_dirs import (
 )
 from t2r_plugin.evaluation.functional.vod_eval import (
     ALL_METRICS,
+    DEFAULT_DEVKIT,
     VoDEvaluator,
+    check_devkit,
     format_table,
 )
 from t2r_plugin.evaluation.functional.vod_eval import METRICS as VOD_METRICS
@@ -94,6 +96,8 @@ class BaseVoDMetric(InfoFileMetric):
         collect_device: See :class:`mmengine.evaluator.BaseMetric`.
         prefix: Key prefix (the subclass's ``default_prefix`` when None).
         backend_args: File backend arguments for loading ``ann_file``.
+        devkit: Which VoD devkit's figures: ``'repository'`` (default) or ``'pypi-1.0.3'``
+            (:class:`~t2r_plugin.evaluation.functional.vod_eval.VoDEvaluator`, docs/evaluation.md).
     """
 
     def __init__(
@@ -108,10 +112,12 @@ class BaseVoDMetric(InfoFileMetric):
         collect_device: str = 'cpu',
         prefix: Optional[str] = None,
         backend_args: Optional[dict] = None,
+        devkit: str = DEFAULT_DEVKIT,
     ) -> None:
         super().__init__(
             ann_file, collect_device=collect_device, prefix=prefix, backend_args=backend_args
         )
+        self.devkit = check_devkit(devkit)
         if format_only and not submission_dir:
             raise ValueError(f'{type(self).__name__}: format_only=True needs submission_dir')
         self.format_only = bool(format_only)
@@ -259,7 +265,7 @@ class BaseVoDMetric(InfoFileMetric):
         dts = [round_trip(by_idx[i]['pred']) for i in order]
         self._write_labels(infos, gts, dts)
 
-        evaluator = VoDEvaluator(gts, dts)
+        evaluator = VoDEvaluator(gts, dts, devkit=self.devkit)
         metrics: Dict[str, float] = dict(evaluator.evaluate(metrics=self.metrics))
         metrics['num_samples'] = len(order)
         table = [format_table(metrics)]

@@ -16,6 +16,7 @@ from mmdet3d.registry import METRICS
 
 from t2r_plugin.datasets.prompt_tags import TAGS, infer_prompt_tags, validate_tags
 from t2r_plugin.evaluation.functional.vod_eval import (
+    DEFAULT_DEVKIT,
     DEPTH_BINS,
     DRIVING_CORRIDOR,
     ENTIRE_AREA,
@@ -60,6 +61,7 @@ class Talk2RadarMetric(BaseVoDMetric):
         collect_device: See :class:`mmengine.evaluator.BaseMetric`.
         prefix: Key prefix, default ``Talk2Radar``.
         backend_args: File backend arguments for loading ``ann_file``.
+        devkit: ``'repository'`` (default) or ``'pypi-1.0.3'`` (see ``BaseVoDMetric``).
     """
 
     default_prefix = 'Talk2Radar'
@@ -81,6 +83,7 @@ class Talk2RadarMetric(BaseVoDMetric):
         collect_device: str = 'cpu',
         prefix: Optional[str] = None,
         backend_args: Optional[dict] = None,
+        devkit: str = DEFAULT_DEVKIT,
     ) -> None:
         super().__init__(
             ann_file,
@@ -93,6 +96,7 @@ class Talk2RadarMetric(BaseVoDMetric):
             collect_device=collect_device,
             prefix=prefix,
             backend_args=backend_args,
+            devkit=devkit,
         )
         bad = [b for b in breakdowns if b not in BREAKDOWNS]
         if bad:

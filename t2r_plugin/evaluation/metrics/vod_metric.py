@@ -18,7 +18,7 @@ from typing import Optional, Sequence
 
 from mmdet3d.registry import METRICS
 
-from t2r_plugin.evaluation.functional.vod_eval import ALL_METRICS
+from t2r_plugin.evaluation.functional.vod_eval import ALL_METRICS, DEFAULT_DEVKIT
 from t2r_plugin.evaluation.metrics import BaseVoDMetric
 
 
@@ -48,6 +48,8 @@ class VoDMetric(BaseVoDMetric):
         collect_device: See :class:`mmengine.evaluator.BaseMetric`.
         prefix: Key prefix, default ``VoD``.
         backend_args: File backend arguments for loading ``ann_file``.
+        devkit: ``'repository'`` (default: the devkit's repository) or ``'pypi-1.0.3'`` (the
+            PyPI ``vod-tudelft`` 1.0.3 with its +0.01 offsets); docs/evaluation.md.
     """
 
     default_prefix = 'VoD'
@@ -64,6 +66,7 @@ class VoDMetric(BaseVoDMetric):
         collect_device: str = 'cpu',
         prefix: Optional[str] = None,
         backend_args: Optional[dict] = None,
+        devkit: str = DEFAULT_DEVKIT,
     ) -> None:
         super().__init__(
             ann_file,
@@ -76,4 +79,5 @@ class VoDMetric(BaseVoDMetric):
             collect_device=collect_device,
             prefix=prefix,
             backend_args=backend_args,
+            devkit=devkit,
         )

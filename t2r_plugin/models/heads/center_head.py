@@ -3,11 +3,17 @@
 mmdet3d 1.4's ``CenterHead`` predicts without a ``vel`` branch (its decoder has a KITTI
 branch) but its training targets always unpack a velocity (``vx, vy = box[7:]``) and its
 loss always concatenates a ``vel`` prediction. This subclass feeds both with zeros when the
-ground truth has no velocity, so the velocity terms contribute exactly nothing. It also
-applies the task heads' ``init_bias`` (heatmap prior), which the stock head never does, and
-starts each task head's last convolution small (CenterNet-style): mmdet3d's Kaiming fan-out
+ground truth has no velocity, so the velocity terms contribute exactly nothing.
+
+It also initialises the task heads, which neither stock mmdet3d nor the Talk2Radar authors'
+fork does: mmdet3d keeps them in a plain ``nn.ModuleList``, which mmengine's ``init_weights``
+recursion skips, so ``SeparateHead.init_weights`` / ``DCNSeparateHead.init_weights`` (the
+heatmap's ``init_bias``, -2.19 in the configs) never run there, and the last convolutions keep
+PyTorch's default init. Here the heatmap bias is ``init_bias`` and each branch's last
+convolution starts from N(0, ``final_conv_std`` = 1e-3) (CenterNet-style): Kaiming fan-out
 init of those 1- to 3-channel convolutions gives heatmap logits with a std of ~7, a focal loss
 of ~1e4 at the first step and, in short CPU runs, divergence to NaN boxes.
+``init_task_heads=False`` restores the stock / authors' behaviour.
 """
 
 from __future__ import annotations
@@ -30,12 +36,23 @@ class CenterHeadNoVelocity(CenterHead):
 
     Args:
         final_conv_std: Std of the normal init of every task head's last convolution (bias 0,
-            the heatmap's ``init_bias``); None keeps mmdet3d's Kaiming init.
+            the heatmap's ``init_bias``); None: the task heads' own ``init_weights`` only
+            (``SeparateHead``'s Kaiming init and the heatmap's ``init_bias``).
+        init_task_heads: False: leave the task heads as built, exactly as stock mmdet3d's
+            ``CenterHead`` and the authors' fork do (no heatmap ``init_bias``, PyTorch's default
+            init of the last convolutions; ``final_conv_std`` is then unused).
         *args, **kwargs: ``CenterHead``'s arguments.
     """
 
-    def __init__(self, *args, final_conv_std: float | None = 1e-3, **kwargs) -> None:
+    def __init__(
+        self,
+        *args,
+        final_conv_std: float | None = 1e-3,
+        init_task_heads: bool = True,
+        **kwargs,
+    ) -> None:
         self.final_conv_std = final_conv_std
+        self.init_task_heads = bool(init_task_heads)
         if 'vel' in (kwargs.get('common_heads') or {}):
             raise ValueError(
                 'CenterHeadNoVelocity: remove `vel` from common_heads (the '
@@ -50,9 +67,12 @@ class CenterHeadNoVelocity(CenterHead):
         """Also initialise the task heads and start their last convolutions small.
 
         mmdet3d keeps the task heads in a plain ``nn.ModuleList``, which mmengine's recursion
-        skips, so their ``init_bias`` would never be applied.
+        skips, so their ``init_bias`` would never be applied. With ``init_task_heads=False``
+        that is left so (stock mmdet3d's and the authors' behaviour).
         """
         super().init_weights()
+        if not self.init_task_heads:
+            return
         for head in self.task_heads:
             head.init_weights()
             if self.final_conv_std is None:
