@@ -81,17 +81,21 @@ def demo_config(
         filename=osp.join(osp.dirname(loaded.filename), name),
     )
     info_dir = f'{SENSOR}/'
+    # The one data key, as in the shipped configs: the config saved beside the checkpoint
+    # then follows `--cfg-options data_root=NEW` (Talk2RadarRunner gives it to the datasets).
+    cfg.data_root = data_root
     for split, loader in (
         ('train', 'train_dataloader'),
         ('val', 'val_dataloader'),
-        ('val', 'test_dataloader'),
+        ('val', 'test_dataloader'),  # the test split has no labels
     ):
-        cfg[loader].dataset.data_root = data_root
+        cfg[loader].dataset.pop('data_root', None)
         cfg[loader].dataset.ann_file = f'{info_dir}talk2radar_infos_{split}.pkl'
     if val_samples:
         cfg.val_dataloader.dataset.indices = val_samples
-    cfg.val_evaluator.ann_file = osp.join(data_root, info_dir, 'talk2radar_infos_val.pkl')
-    cfg.test_evaluator.ann_file = cfg.val_evaluator.ann_file  # the test split has no labels
+    for evaluator in ('val_evaluator', 'test_evaluator'):  # the metric reads its dataset's file
+        if isinstance(cfg.get(evaluator), dict):
+            cfg[evaluator].pop('ann_file', None)
     # IterBasedTrainLoop validates once, at the last iteration
     cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=iters, val_interval=iters)
     warmup = min(20, max(1, iters // 5))
@@ -123,9 +127,9 @@ def train_and_evaluate(cfg: Config) -> Dict[str, float]:
     The metrics are those of the validation the training loop runs at its last iteration
     (mmengine's RuntimeInfoHook keeps them in the message hub as ``val/<key>``).
     """
-    from mmengine.runner import Runner
+    from mmengine.registry import RUNNERS
 
-    runner = Runner.from_cfg(cfg)
+    runner = RUNNERS.build(cfg)  # runner_type: Talk2RadarRunner (the top-level data_root)
     runner.train()
     metrics = {
         key[len('val/') :]: float(buf.current())
@@ -152,6 +156,7 @@ def render_validation_pictures(
     inferencer = Talk2RadarInferencer(cfg, checkpoint)
     dataset_cfg = copy.deepcopy(cfg.val_dataloader.dataset)
     dataset_cfg.pop('indices', None)
+    dataset_cfg.setdefault('data_root', cfg.get('data_root'))
     dataset = DATASETS.build(dataset_cfg)
     by_frame: Dict[str, List[int]] = {}
     for i in range(len(dataset)):

@@ -34,6 +34,14 @@ class UnsafeFileError(InvalidInputError, pickle.UnpicklingError):
     """An info pickle names a global outside the allowlist (it would run code)."""
 
 
+class InfoLimitError(InvalidInputError, pickle.UnpicklingError):
+    """An info file holds what info files never hold, or more than a size limit allows.
+
+    E.g. object arrays or BUILD state on a global; too many objects, nesting levels, array
+    elements or bytes.
+    """
+
+
 class StackMismatchError(T2RError, ImportError):
     """The OpenMMLab stack t2r-plugin needs is missing or has the wrong version."""
 
@@ -56,3 +64,19 @@ INFERENCE_HINT = (
     't2r_plugin.apis.Talk2RadarInferencer(config, checkpoint)(points, prompts) or '
     '`t2r infer CONFIG CHECKPOINT --points FILE --prompt TEXT`'
 )
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by SIGTERM or SIGHUP, raised where Ctrl-C raises KeyboardInterrupt.
+
+    Being a KeyboardInterrupt, it unwinds like Ctrl-C: every ``except BaseException`` /
+    ``finally`` cleanup (temporary files and folders of the atomic writers) runs, and the
+    command line prints one ``interrupted`` line.
+    """
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        self.signum = signum
+        self.signame = signal.Signals(signum).name
+        super().__init__(self.signame)

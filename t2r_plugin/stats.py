@@ -155,13 +155,28 @@ def _to_camera(xyz: np.ndarray, lidar2cam: np.ndarray) -> np.ndarray:
 
 
 def load_samples(path: str) -> Tuple[dict, List[dict]]:
-    """``(metainfo, data_list)`` of an info file, read without executing anything in it."""
-    from t2r_plugin.io.safe_load import load_info_file
+    """``(metainfo, data_list)`` of a Talk2Radar or VoD info file, checked as its dataset does.
+
+    Read without executing anything in it, through
+    :func:`~t2r_plugin.io.safe_load.check_info_samples` with the keys of the dataset the file
+    declares (``metainfo.dataset``: ``VoD`` for VoD detection infos, else Talk2Radar's).
+    """
+    from t2r_plugin.io.safe_load import (
+        TALK2RADAR_ID_KEYS,
+        TALK2RADAR_REQUIRED_KEYS,
+        VOD_ID_KEYS,
+        VOD_REQUIRED_KEYS,
+        check_info_samples,
+        load_info_file,
+    )
 
     raw = load_info_file(path)
-    if not isinstance(raw, dict) or 'data_list' not in raw or 'metainfo' not in raw:
-        raise InvalidInputError(f'{path}: not a Talk2Radar info file (no metainfo / data_list)')
-    return raw['metainfo'], list(raw['data_list'])
+    meta = raw.get('metainfo') if isinstance(raw, dict) else None
+    vod = isinstance(meta, dict) and meta.get('dataset') == 'VoD'
+    required, ids = (VOD_REQUIRED_KEYS, VOD_ID_KEYS) if vod else (
+        TALK2RADAR_REQUIRED_KEYS, TALK2RADAR_ID_KEYS)  # fmt: skip
+    meta, data_list = check_info_samples(raw, path, required, ids)
+    return meta, list(data_list)
 
 
 def samples_from_root(

@@ -60,7 +60,7 @@ class LoadReport:
         return not (self.missing or self.unexpected or self.mismatched)
 
 
-def _checkpoint_problem(err: BaseException) -> str:
+def checkpoint_problem(err: BaseException) -> str:
     """A one-line reason from torch's error, without its ``weights_only=False`` advice."""
     text = str(err)
     refused = re.search(r'unsupported GLOBAL ([\w.]+)', text) or re.search(
@@ -108,7 +108,7 @@ def read_state_dict(path: str) -> Dict[str, torch.Tensor]:
             warnings.simplefilter('ignore')  # torch's pickle-protocol notes
             ckpt = torch.load(path, map_location='cpu', weights_only=True)
     except Exception as err:  # torch raises many types for foreign files
-        raise InvalidInputError(f'{path}: {_checkpoint_problem(err)}') from None
+        raise InvalidInputError(f'{path}: {checkpoint_problem(err)}') from None
     state = ckpt.get('state_dict', ckpt) if isinstance(ckpt, Mapping) else None
     if not isinstance(state, Mapping):
         raise InvalidInputError(

@@ -90,8 +90,11 @@ def ground_truth_boxes(
     from mmdet3d.structures import Box3DMode, CameraInstance3DBoxes
 
     from t2r_plugin.io.kitti import calib_to_matrices, read_calib, read_label_file
+    from t2r_plugin.io.vod_release import check_class_name
 
     objects = read_label_file(label_file)
+    for obj in objects:  # as create-data: a typo or a foreign label set is not left out silently
+        check_class_name(obj.name, str(label_file))
     raw = read_calib(calib) if isinstance(calib, (str, os.PathLike)) else calib
     lidar2cam = calib_to_matrices(raw)['lidar2cam']
     kept = [o for o in objects if o.name in class_names]

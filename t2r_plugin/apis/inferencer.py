@@ -8,6 +8,7 @@ branch runs once); a text-blind detector answers every prompt with the same boxe
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import unicodedata
@@ -34,6 +35,8 @@ from t2r_plugin.io.kitti import (
 )
 from t2r_plugin.io.vod_release import (
     VOD_IMAGE_SHAPE,
+    check_point_count,
+    point_file_size,
     points_from_bytes,
     read_image_shape,
     sensor_num_features,
@@ -106,6 +109,19 @@ def _check_prompt_characters(prompt: str, index: int) -> None:
                 f'prompt #{index} holds the control character U+{ord(char):04X} at character '
                 f'{pos + 1}'
             )
+
+
+#: Prompts run through the model together by default (``t2r infer --prompt-batch``): memory
+#: grows with the batch, so it stays bounded however many prompts are given (issue 24: one
+#: batch of 10,000 prompts took 22.8 GB).
+DEFAULT_PROMPT_BATCH = 16
+
+
+def check_prompt_batch(value) -> int:
+    """A prompt batch size: a positive integer, else a ValueError naming the option."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f'--prompt-batch must be a positive integer, got {value!r}')
+    return value
 
 
 def check_score_thr(score_thr) -> float:
@@ -199,8 +215,7 @@ def read_points_for(cfg: Config, points: PointsInput) -> np.ndarray:
         loader = {}
     if isinstance(points, (str, os.PathLike)):
         source = str(points)
-        if not os.path.isfile(source):
-            raise InvalidInputError(f'{source}: point file not found')
+        point_file_size(source, width)  # the converter's check, before anything is read
         with open(source, 'rb') as f:
             buf = f.read()
     else:
@@ -213,6 +228,7 @@ def read_points_for(cfg: Config, points: PointsInput) -> np.ndarray:
             raise InvalidInputError(
                 f'{source}: shape {arr.shape}, expected (N, {width}) for sensor {sensor!r}'
             )
+        check_point_count(len(arr), source)
         buf = np.ascontiguousarray(arr).tobytes()
     cloud = points_from_bytes(buf, width, source)[0]
     if loader.get('check_layout', True):
@@ -280,6 +296,9 @@ class Talk2RadarInferencer:
         allow_partial: Load a checkpoint that does not fit the model (missing, unexpected or
             reshaped tensors) as far as it fits, with a warning; by default that is an error
             (see :mod:`t2r_plugin.apis.checkpoint`).
+        prompt_batch: How many prompts run through the model together
+            (:data:`DEFAULT_PROMPT_BATCH`); the results are the same for any value, memory
+            grows with it, not with the number of prompts.
 
     Example:
         >>> inferencer = Talk2RadarInferencer('t_radarnet.py', 'epoch_80.pth')
@@ -293,7 +312,11 @@ class Talk2RadarInferencer:
         weights: Optional[str] = None,
         device: str = 'cpu',
         allow_partial: bool = False,
+        prompt_batch: Optional[int] = None,
     ) -> None:
+        self.prompt_batch = check_prompt_batch(
+            DEFAULT_PROMPT_BATCH if prompt_batch is None else prompt_batch
+        )
         cfg = load_config(model)
         source = cfg.filename or '<config>'
         self.device = resolve_device(device)
@@ -469,7 +492,10 @@ class Talk2RadarInferencer:
             )
             return [self._empty_result(p, matrices, return_datasamples) for p in prompts]
         if self.takes_prompts:
-            samples = self.model.predict_prompts(data, prompts)
+            samples = []  # in chunks: memory stays bounded, each prompt's answer is the same
+            for start in range(0, len(prompts), self.prompt_batch):
+                chunk = prompts[start : start + self.prompt_batch]
+                samples += self.model.predict_prompts(copy.deepcopy(data), chunk)
         else:  # a text-blind detector: the same answer for every prompt
             sample = self.model.test_step(data)[0]
             samples = []

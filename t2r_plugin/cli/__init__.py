@@ -14,8 +14,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
-from typing import List, Optional
+from typing import Callable, List, Optional
 
 from t2r_plugin import __version__
 
@@ -42,7 +43,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     Returns:
         The exit status: 0 on success, 2 for bad input: data errors, bad values, and every
         ``OSError`` (missing, unreadable or unwritable paths), as one line on stderr naming the
-        problem and the path. ``T2R_DEBUG=1`` keeps the traceback.
+        problem and the path. ``T2R_DEBUG=1`` keeps the traceback. Stopped by SIGINT
+        (Ctrl-C), SIGTERM or SIGHUP: one ``interrupted`` line and 128 + the signal number
+        (130, 143, 129), after the temporary files are removed.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -52,8 +55,15 @@ def main(argv: Optional[List[str]] = None) -> int:
     from t2r_plugin.errors import InvalidInputError, StackMismatchError
     from t2r_plugin.io.outputs import describe_os_error
 
+    restore = _stop_signals_raise()
     try:
         return args.func(args)
+    except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM / SIGHUP (errors.Interrupted)
+        # the atomic writers removed their temporary files while this unwound
+        signum = getattr(err, 'signum', signal.SIGINT)
+        name = getattr(err, 'signame', 'SIGINT')
+        print(f't2r {args.command}: interrupted ({name})', file=sys.stderr)
+        return 128 + int(signum)
     except (StackMismatchError, InvalidInputError, OSError, ValueError) as err:
         if os.environ.get('T2R_DEBUG'):  # keep the traceback when debugging
             raise
@@ -62,6 +72,38 @@ def main(argv: Optional[List[str]] = None) -> int:
         text = describe_os_error(err) if isinstance(err, OSError) else str(err)
         print(f't2r {args.command}: error: {_one_line(text)}', file=sys.stderr)
         return 2
+    finally:
+        restore()
+
+
+def _stop_signals_raise() -> Callable[[], None]:
+    """Make SIGTERM and SIGHUP raise :class:`~t2r_plugin.errors.Interrupted`.
+
+    As SIGINT raises KeyboardInterrupt, so that a stopped run cleans up; returns what restores
+    the handlers.
+
+    Outside the main thread (where handlers cannot be set) nothing changes.
+    """
+    from t2r_plugin.errors import Interrupted
+
+    def stop(signum, frame):
+        raise Interrupted(signum)
+
+    saved = {}
+    for name in ('SIGTERM', 'SIGHUP'):
+        signum = getattr(signal, name, None)
+        if signum is None:
+            continue
+        try:
+            saved[signum] = signal.signal(signum, stop)
+        except ValueError:  # not the main thread
+            pass
+
+    def restore() -> None:
+        for signum, handler in saved.items():
+            signal.signal(signum, handler)
+
+    return restore
 
 
 def _one_line(text: str) -> str:

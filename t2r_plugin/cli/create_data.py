@@ -70,6 +70,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="info file format: pkl (mmdet3d's usual) or json (the same content as plain data: "
         'nothing in it can execute; every reader accepts both)',
     )
+    p.add_argument(
+        '--max-points',
+        type=int,
+        default=None,
+        metavar='N',
+        help='refuse a point file of more points than this (default 5,000,000; checked from '
+        'the file size before reading)',
+    )
     talk2car = p.add_argument_group(
         'Talk2Car (--dataset talk2car)',
         'commands on nuScenes: one sample per command of {train,val,test}_commands.json, '
@@ -96,6 +104,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Convert every split found and print the written info files (nothing written: exit 2)."""
+    from t2r_plugin.io.vod_release import point_limit
+
+    with point_limit(args.max_points):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.dataset == 'talk2car':
         return run_talk2car(args)
     from t2r_plugin.datasets.vod_converter import create_info_files

@@ -58,6 +58,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help='load a checkpoint that does not fit the model as far as it fits (warned); '
         'by default missing or unexpected weights are an error',
     )
+    p.add_argument(
+        '--prompt-batch',
+        type=int,
+        default=None,
+        metavar='N',
+        help='prompts run through the model together (default 16; the answers do not depend '
+        'on it, memory grows with it, not with the number of prompts)',
+    )
+    p.add_argument(
+        '--max-points',
+        type=int,
+        default=None,
+        metavar='N',
+        help='refuse a point file of more points than this (default 5,000,000; checked from '
+        'the file size before reading)',
+    )
     p.add_argument('--json', default=None, help='write the results to this JSON file')
     p.add_argument(
         '--image',
@@ -86,13 +102,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the model, answer every prompt, print the boxes, write JSON / pictures."""
     load_stack()
+    from t2r_plugin.io.vod_release import point_limit
+
+    with point_limit(args.max_points):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from t2r_plugin.apis import Talk2RadarInferencer
-    from t2r_plugin.apis.infer_options import (
-        ground_truth_boxes,
-        lower_score_thresholds,
-        parse_cfg_options,
-    )
+    from t2r_plugin.apis.infer_options import lower_score_thresholds, parse_cfg_options
     from t2r_plugin.apis.inferencer import (
+        check_prompt_batch,
         check_score_thr,
         load_config,
         needs_calibration,
@@ -101,11 +121,13 @@ def run(args: argparse.Namespace) -> int:
         takes_prompts,
     )
     from t2r_plugin.io.kitti import read_calib, read_label_file
-    from t2r_plugin.io.outputs import atomic_write_json, check_output_file
+    from t2r_plugin.io.outputs import check_output_file, output_group
 
     # Everything that can be checked is checked before the model is built and run.
     if args.score_thr is not None:
         check_score_thr(args.score_thr)
+    if args.prompt_batch is not None:
+        check_prompt_batch(args.prompt_batch)
     prompts = args.prompt or []
     for i, prompt in enumerate(prompts):
         normalize_prompt(prompt, i)
@@ -128,7 +150,10 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f'--labels {args.labels}: camera-frame labels need --calib')
         if not (args.show or args.html):
             raise ValueError(f'--labels {args.labels}: only --show and --html draw them')
-        read_label_file(args.labels)
+        from t2r_plugin.io.vod_release import check_class_name
+
+        for obj in read_label_file(args.labels):  # as create-data, before the model runs
+            check_class_name(obj.name, args.labels)
     read_points_for(cfg, args.points)  # as the config's sensor and point loader read it
     if args.calib:
         read_calib(args.calib)
@@ -150,7 +175,11 @@ def run(args: argparse.Namespace) -> int:
                              f'Tr_velo_to_cam of the frame)')  # fmt: skip
         image = load_image(args.image)
     inferencer = Talk2RadarInferencer(
-        cfg, args.checkpoint, device=args.device, allow_partial=args.allow_partial
+        cfg,
+        args.checkpoint,
+        device=args.device,
+        allow_partial=args.allow_partial,
+        prompt_batch=args.prompt_batch,
     )
     results = inferencer(
         args.points,
@@ -162,6 +191,16 @@ def run(args: argparse.Namespace) -> int:
     for res in results:
         for line in box_table(res):
             print(line)
+    with output_group():  # --json, --show and --html: all written, or none changed
+        _write_outputs(args, inferencer, results, pictures, image, prompts)
+    return 0
+
+
+def _write_outputs(args, inferencer, results, pictures, image, prompts) -> None:
+    """Write what --json, --show and --html ask for (inside one output group)."""
+    from t2r_plugin.apis.infer_options import ground_truth_boxes
+    from t2r_plugin.io.outputs import atomic_write_json
+
     if args.json:
         atomic_write_json(args.json, results)
     drawn, objects = results, None
@@ -185,7 +224,6 @@ def run(args: argparse.Namespace) -> int:
         title = os.path.basename(args.points)
         inferencer.to_html(args.points, drawn, args.html, title=title, objects=objects)
         print(f'page: {args.html}')
-    return 0
 
 
 #: Columns of the box table after the class and the score: the sensor-frame box.

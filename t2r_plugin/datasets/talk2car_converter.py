@@ -42,6 +42,7 @@ import numpy as np
 
 from t2r_plugin.datasets.vod_converter import _log, write_pickles_atomically
 from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.file_names import check_file_id
 from t2r_plugin.io.vod_release import check_points_file, clean_prompt
 
 TALK2CAR_SPLITS: Tuple[str, ...] = ('train', 'val', 'test')
@@ -188,9 +189,10 @@ def _parse_command(item: Any, index: int, source: str) -> Talk2CarCommand:
     fields: Dict[str, Any] = dict(
         index=index,
         command=clean_prompt(text, source),
-        command_token=_token(item, 'command_token', source),
+        # tokens become file names (prompt_id, frame_id): checked where they enter
+        command_token=check_file_id(_token(item, 'command_token', source), 'command_token', source),
         scene_token=_token(item, 'scene_token', source),
-        sample_token=_token(item, 'sample_token', source),
+        sample_token=check_file_id(_token(item, 'sample_token', source), 'sample_token', source),
     )
     present = [k for k in REFERENT_KEYS if k in item]
     if present and len(present) < len(REFERENT_KEYS):
@@ -252,6 +254,8 @@ def load_talk2car_commands(path: str) -> List[Talk2CarCommand]:
         raise InvalidInputError(
             f'{path}: not valid JSON ({err.msg} at line {err.lineno}, column {err.colno})'
         ) from None
+    except RecursionError:
+        raise InvalidInputError(f'{path}: JSON nested too deeply to be a command file') from None
     if not isinstance(data, dict) or not isinstance(data.get('commands'), list):
         raise InvalidInputError(
             f'{path}: expected a JSON object with a "commands" list (Talk2Car command file)'
@@ -361,11 +365,50 @@ def _load_nuscenes(root: str, version: str):
 
     with contextlib.redirect_stdout(io.StringIO()):  # the devkit prints its table counts
         try:
-            return NuScenes(version=version, dataroot=root, verbose=False)
-        except (AssertionError, KeyError, IndexError, json.JSONDecodeError) as err:
+            nusc = NuScenes(version=version, dataroot=root, verbose=False)
+        except (
+            AssertionError,
+            KeyError,
+            IndexError,
+            TypeError,
+            AttributeError,
+            ValueError,
+            RecursionError,
+        ) as err:
+            # a table of the wrong type (a dict or a string where a list of records belongs)
+            # surfaces as any of these deep in the devkit: name the table
             raise InvalidInputError(
-                f'{table_root}: cannot load the nuScenes tables ({type(err).__name__}: {err})'
+                _table_problem(table_root)
+                or f'{table_root}: cannot load the nuScenes tables ({type(err).__name__}: {err})'
             ) from None
+    for table in nusc.table_names:  # a wrong type the devkit accepted (an empty dict)
+        records = getattr(nusc, table, None)
+        if not isinstance(records, list) or (records and not isinstance(records[0], dict)):
+            raise InvalidInputError(
+                _table_problem(table_root) or f'{table_root}/{table}.json: not a nuScenes table'
+            )
+    return nusc
+
+
+def _table_problem(table_root: str) -> Optional[str]:
+    """The first nuScenes table of ``table_root`` that is not a list of records, or None."""
+    for name in sorted(os.listdir(table_root)):
+        if not name.endswith('.json'):
+            continue
+        path = osp.join(table_root, name)
+        try:
+            with open(path, encoding='utf-8') as f:
+                table = json.load(f)
+        except (OSError, ValueError, RecursionError) as err:
+            return f'{path}: not a readable nuScenes table ({type(err).__name__})'
+        if not isinstance(table, list) or not all(
+            isinstance(r, dict) and isinstance(r.get('token', ''), str) for r in table
+        ):
+            kind = type(table).__name__ if not isinstance(table, list) else 'list of non-records'
+            return (
+                f'{path}: a nuScenes table is a list of records (dicts with a token), got a {kind}'
+            )
+    return None
 
 
 def _resolve(nusc, cmd: Talk2CarCommand, source: str) -> Tuple[dict, dict]:
@@ -586,6 +629,39 @@ def convert_talk2car_split(
     return data_list
 
 
+def check_command_splits(commands: Dict[str, List[Talk2CarCommand]], files: Dict[str, str]) -> None:
+    """Refuse command files without any command and a command in two splits.
+
+    An empty split (others have commands) is warned of.
+
+    Args:
+        commands: The commands of each split.
+        files: The command file of each split, for the messages.
+
+    Raises:
+        InvalidInputError: Every file is empty (the run would write empty info files), or a
+            ``command_token`` is in two splits (leakage between train and test), naming both
+            files.
+    """
+    empty = [split for split, cmds in commands.items() if not cmds]
+    if len(empty) == len(commands):
+        raise InvalidInputError(
+            f'{", ".join(files[s] for s in empty)}: no command in any Talk2Car command file; '
+            f'nothing to convert'
+        )
+    for split in empty:
+        _log(f'create-data: warning: {files[split]}: no commands; the {split} info file is empty')
+    owner: Dict[str, str] = {}
+    for split, cmds in commands.items():
+        for cmd in cmds:
+            other = owner.setdefault(cmd.command_token, split)
+            if other != split:
+                raise InvalidInputError(
+                    f'split leakage: command_token {cmd.command_token} is in both '
+                    f'{files[other]} and {files[split]} (commands[{cmd.index}])'
+                )
+
+
 def create_talk2car_infos(
     nuscenes_root: str,
     commands_dir: str,
@@ -644,6 +720,7 @@ def create_talk2car_infos(
         if split not in files:
             _log(f'create-data: {osp.join(folder, split + "_commands.json")} not found, skipping')
     commands = {split: load_talk2car_commands(path) for split, path in files.items()}
+    check_command_splits(commands, files)
     nusc = _load_nuscenes(nuscenes_root, version)
     outputs: Dict[str, object] = {}
     written: Dict[str, str] = {}

@@ -18,6 +18,7 @@ from mmengine.logging import print_log
 
 from t2r_plugin.datasets.talk2car_converter import DETECTION_CLASSES
 from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.file_names import check_file_id
 from t2r_plugin.io.safe_load import check_sample_idx, info_data_root, load_info_file
 
 _REQUIRED_KEYS = ('sample_idx', 'token', 'prompt', 'prompt_id', 'lidar_points', 'instances')
@@ -140,7 +141,11 @@ class Talk2CarDataset(NuScenesDataset):
                 raise InvalidInputError(
                     f'{self.ann_file}: data_list[{i}] lacks {", ".join(missing)}'
                 )
-            check_sample_idx(info['sample_idx'], f'{self.ann_file}: data_list[{i}]')
+            where = f'{self.ann_file}: data_list[{i}]'
+            check_sample_idx(info['sample_idx'], where)
+            for key in ('prompt_id', 'token', 'frame_id'):  # ids that become file names
+                if key in info:
+                    check_file_id(info[key], key, where)
             data_list.append(self.parse_data_info(info))
         return data_list
 

@@ -12,6 +12,7 @@ from mmdet3d.registry import DATASETS
 
 from t2r_plugin.datasets.prompt_tags import infer_prompt_tags
 from t2r_plugin.datasets.vod_dataset import VoDDataset
+from t2r_plugin.io.safe_load import TALK2RADAR_ID_KEYS, TALK2RADAR_REQUIRED_KEYS
 
 
 @DATASETS.register_module()
@@ -48,8 +49,8 @@ class Talk2RadarDataset(VoDDataset):
     """
 
     DATASET = 'Talk2Radar'
-    REQUIRED_KEYS = ('frame_id', 'prompt_id', 'prompt', 'lidar_points', 'images', 'instances')
-    ID_KEYS = ('frame_id', 'prompt_id')
+    REQUIRED_KEYS = TALK2RADAR_REQUIRED_KEYS
+    ID_KEYS = TALK2RADAR_ID_KEYS
     EMPTY_SAMPLE = 'whose prompt refers to no {classes} object'
 
     def parse_data_info(self, info: dict) -> dict:

@@ -63,7 +63,7 @@ from t2r_plugin.io.kitti import (
     read_label_lines,
     read_text_lines,
 )
-from t2r_plugin.io.outputs import describe_os_error, replacement_mode
+from t2r_plugin.io.outputs import atomic_write, describe_os_error, output_group
 from t2r_plugin.io.safe_load import info_file_bytes
 from t2r_plugin.io.vod_release import (
     SPLIT_PARTS,
@@ -438,27 +438,15 @@ def write_pickles_atomically(outputs: Dict[str, object]) -> None:
 
     A path ending in ``.json`` is written as JSON (UTF-8) instead.
 
-    All objects are first written to temporary files beside their targets; only when every one
-    is complete are they renamed over the targets (a rename within a folder is atomic). On any
-    failure the temporary files are removed and the targets are left as they were.
+    All or nothing (:func:`t2r_plugin.io.outputs.output_group`): every object is written to a
+    temporary file beside its target first; only when every one is complete are they renamed
+    in, and if one rename fails the others are rolled back. On any failure or interruption
+    the temporary files are removed and the targets are left as they were.
     """
-    temps: Dict[str, str] = {}
-    try:
+    with output_group():
         for path, obj in outputs.items():
-            fd, tmp = tempfile.mkstemp(
-                dir=osp.dirname(path) or '.', prefix=f'.{osp.basename(path)}.', suffix='.tmp'
-            )
-            temps[path] = tmp
-            with os.fdopen(fd, 'wb') as f:
-                f.write(info_file_bytes(obj, path))
-            os.chmod(tmp, replacement_mode(path, 0o666))
-        for path, tmp in temps.items():
-            os.replace(tmp, path)
-    except BaseException:
-        for tmp in temps.values():
-            if osp.exists(tmp):
-                os.remove(tmp)
-        raise
+            data = info_file_bytes(obj, path)
+            atomic_write(path, lambda f, data=data: f.write(data))
 
 
 def info_file_name(split: str, with_prompts: bool = True, info_format: str = 'pkl') -> str:
@@ -611,7 +599,7 @@ def create_info_files(
             log or _log,
         )
     except OSError as err:
-        raise InvalidInputError(describe_os_error(err)) from None
+        raise InvalidInputError(describe_os_error(err, out_dir)) from None
 
 
 def _create_info_files(
@@ -642,6 +630,11 @@ def _create_info_files(
             if osp.isfile(candidate):
                 manifest = candidate
                 break
+            if osp.lexists(candidate):  # a folder, FIFO or broken link: not read, say so
+                raise InvalidInputError(
+                    f'{candidate}: the prompt manifest is not a regular file; replace it with '
+                    f'the JSONL file, or pass --manifest'
+                )
     prompts = read_manifest(manifest) if manifest is not None else None
     if prompts is not None:
         log(f'create-data: prompts from manifest {manifest}')
@@ -754,6 +747,12 @@ def _convert_one(
         log(f'create-data: warning: {split}: no sample converted from {split_file}')
         return None
     num_frames = len({d['frame_id'] for d in result.data_list})
+    if part == 'training' and not any(d.get('instances') for d in result.data_list):
+        # a labelled split without a single object: empty label files, or the wrong folder
+        log(
+            f'create-data: warning: {split}: no sample has an object (every label file in '
+            f'{part_dir}/label_2 is empty); training and evaluation on it learn or score nothing'
+        )
     log(
         f'create-data: {split}: {len(result.data_list)} samples from {num_frames} frames'
         + (

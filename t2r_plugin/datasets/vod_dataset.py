@@ -21,7 +21,13 @@ from mmdet3d.structures import Box3DMode, CameraInstance3DBoxes
 from mmengine.logging import print_log
 
 from t2r_plugin.errors import InvalidInputError
-from t2r_plugin.io.safe_load import check_file_id, check_sample_idx, info_data_root, load_info_file
+from t2r_plugin.io.safe_load import (
+    VOD_ID_KEYS,
+    VOD_REQUIRED_KEYS,
+    check_info_samples,
+    info_data_root,
+    load_info_file,
+)
 
 
 @DATASETS.register_module()
@@ -66,10 +72,10 @@ class VoDDataset(Det3DDataset):
     #: ``metainfo.dataset`` of the info files this class reads.
     DATASET = 'VoD'
     #: Keys every ``data_list`` entry must hold.
-    REQUIRED_KEYS: Tuple[str, ...] = ('frame_id', 'lidar_points', 'images', 'instances')
+    REQUIRED_KEYS: Tuple[str, ...] = VOD_REQUIRED_KEYS
     #: Keys whose values name files downstream (label files, pictures): checked to be plain
     #: names.
-    ID_KEYS: Tuple[str, ...] = ('frame_id',)
+    ID_KEYS: Tuple[str, ...] = VOD_ID_KEYS
     #: Which training samples :meth:`filter_data` drops, for its log line.
     EMPTY_SAMPLE = 'that have no {classes} object'
 
@@ -139,44 +145,22 @@ class VoDDataset(Det3DDataset):
                 f'{self.ann_file}: info file not found ({hint}); write it with `t2r create-data`'
             )
         raw = load_info_file(self.ann_file)  # an allowlist unpickler: runs no code
-        if (
-            not isinstance(raw, dict)
-            or not isinstance(raw.get('data_list'), list)
-            or not isinstance(raw.get('metainfo'), dict)
-        ):
-            raise InvalidInputError(
-                f'{self.ann_file}: not a {self.DATASET} info file (expected a dict with '
-                f'metainfo and data_list)'
-            )
-        self._check_dataset(raw['metainfo'].get('dataset'))
-        if not self.test_mode and raw['metainfo'].get('has_labels') is False:
+        if isinstance(raw, dict) and isinstance(raw.get('metainfo'), dict):
+            self._check_dataset(raw['metainfo'].get('dataset'))  # with a hint per dataset
+        # the checks every reader makes (t2r stats too): structure, keys, ids, values
+        meta, samples = check_info_samples(
+            raw, self.ann_file, self.REQUIRED_KEYS, self.ID_KEYS, self.DATASET
+        )
+        if not self.test_mode and meta.get('has_labels') is False:
             # The release's test frames (testing/) have no label_2: nothing to learn from.
             raise InvalidInputError(
-                f'{self.ann_file}: the {raw["metainfo"].get("split", "test")!r} split has no '
+                f'{self.ann_file}: the {meta.get("split", "test")!r} split has no '
                 f'labels (VoD keeps its test labels private); train on the train split, '
                 f'evaluate on val, and use this file with test_mode=True for predictions only'
             )
-        for key, value in raw['metainfo'].items():  # configured classes take priority
+        for key, value in meta.items():  # configured classes take priority
             self._metainfo.setdefault(key, value)
-        data_list = []
-        for i, info in enumerate(raw['data_list']):
-            if not isinstance(info, dict):
-                raise InvalidInputError(
-                    f'{self.ann_file}: data_list[{i}] is a {type(info).__name__}, not a dict'
-                )
-            missing = [k for k in self.REQUIRED_KEYS if k not in info]
-            if missing:
-                raise InvalidInputError(
-                    f'{self.ann_file}: data_list[{i}] lacks {", ".join(missing)}'
-                )
-            # Ids name label files and pictures downstream: refuse any that could leave a folder.
-            source = f'{self.ann_file}: data_list[{i}]'
-            for key in self.ID_KEYS:
-                check_file_id(info[key], key, source)
-            if 'sample_idx' in info:
-                check_sample_idx(info['sample_idx'], source)
-            data_list.append(self.parse_data_info(info))
-        return data_list
+        return [self.parse_data_info(info) for info in samples]
 
     def _check_dataset(self, dataset: object) -> None:
         """Refuse an info file of another dataset, saying which converter writes ours."""

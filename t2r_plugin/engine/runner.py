@@ -15,7 +15,10 @@ that sets no ``data_root`` the config's top-level ``data_root`` before anything 
 info file it could not find (call ``RUNNERS.build(cfg)`` or ``Talk2RadarRunner.from_cfg``).
 
 Before training, validating or testing, the runner checks that the info files of the loaders
-it is about to use exist, and names the config key and the path when one does not.
+it is about to use exist, and names the config key and the path when one does not. The config
+it saves in the work dir is the one given (the top-level ``data_root`` only), so a saved config
+follows ``--cfg-options data_root=NEW`` as the shipped ones do; a checkpoint under
+``load_from`` / ``resume`` that cannot be read (truncated) is one line naming it.
 
 When it is built, it checks the keys of ``train_cfg`` / ``val_cfg`` / ``test_cfg`` against the
 arguments of the loop class they select, so that e.g. ``train_cfg.max_iters`` on an epoch-based
@@ -25,9 +28,12 @@ config fails at once with one line naming the keys that loop takes (mmengine wou
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import inspect
 import os.path as osp
+import pickle
+import zipfile
 from typing import Iterator, List, Optional, Sequence, Tuple
 
 from mmengine.config import Config
@@ -197,6 +203,26 @@ def missing_info_files(loaders: Sequence[Tuple[str, object]], from_top: Sequence
     return problems
 
 
+@contextlib.contextmanager
+def readable_checkpoint(filename: str, option: str) -> Iterator[None]:
+    """One line for a checkpoint that cannot be read (truncated, not a checkpoint).
+
+    Torch's error becomes a :class:`~t2r_plugin.errors.InvalidInputError` naming the file and
+    the option; other errors (a strict load that does not fit) pass unchanged.
+    """
+    try:
+        yield
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile) as err:
+        text = str(err)
+        if not isinstance(err, (EOFError, pickle.UnpicklingError, zipfile.BadZipFile)) and not any(
+            s in text for s in ('zip archive', 'central directory', 'PytorchStreamReader')
+        ):
+            raise  # not the file: e.g. a strict load that does not fit
+        from t2r_plugin.apis.checkpoint import checkpoint_problem
+
+        raise InvalidInputError(f'{filename} ({option}): {checkpoint_problem(err)}') from None
+
+
 @RUNNERS.register_module()
 class Talk2RadarRunner(Runner):
     """mmengine's ``Runner`` that passes the top-level ``data_root`` to the loaders' datasets.
@@ -222,12 +248,53 @@ class Talk2RadarRunner(Runner):
         Returns:
             The runner.
         """
+        given = copy.deepcopy(cfg)
         cfg = copy.deepcopy(cfg)
         check_loop_keys(cfg)
         keys = apply_data_root(cfg)
-        runner = super().from_cfg(cfg)
+        cls._pending_given_cfg = given  # for dump_config, which __init__ may call
+        try:
+            runner = super().from_cfg(cfg)
+        finally:
+            cls._pending_given_cfg = None
         runner._data_root_keys = tuple(keys)
         return runner
+
+    def __init__(self, *args, **kwargs) -> None:
+        self._given_cfg = type(self)._pending_given_cfg
+        super().__init__(*args, **kwargs)
+
+    _pending_given_cfg = None
+
+    def dump_config(self) -> None:
+        """Save the config as given: datasets without their own ``data_root`` keep none.
+
+        mmengine saves ``self.cfg`` beside the checkpoints; that copy had the top-level
+        ``data_root`` written into each dataset (:func:`apply_data_root`), so
+        ``mim test <saved config> --cfg-options data_root=NEW`` would still read the old data.
+        """
+        given = getattr(self, '_given_cfg', None)
+        if given is None:
+            return super().dump_config()
+        applied, self.cfg = self.cfg, given
+        try:
+            return super().dump_config()
+        finally:
+            self.cfg = applied
+
+    def load_checkpoint(self, filename: str, *args, **kwargs):
+        """Mmengine's ``load_checkpoint`` (``load_from``); an unreadable file is one line."""
+        with readable_checkpoint(filename, getattr(self, '_checkpoint_option', 'load_from')):
+            return super().load_checkpoint(filename, *args, **kwargs)
+
+    def resume(self, filename: str, *args, **kwargs) -> None:
+        """Mmengine's ``resume`` (``--resume``); an unreadable file is one line."""
+        self._checkpoint_option = 'resume'  # mmengine's resume reads through load_checkpoint
+        try:
+            with readable_checkpoint(filename, 'resume'):
+                return super().resume(filename, *args, **kwargs)
+        finally:
+            self._checkpoint_option = 'load_from'
 
     def _log_env(self, env_cfg: dict) -> None:
         """The environment block of mmengine, with a line naming the plugin's copy in use.

@@ -8,7 +8,14 @@ be written, and a failed run must leave the previous outputs as they were. So:
   path is not a folder;
 - :func:`atomic_write` (and :func:`atomic_write_text`, :func:`atomic_write_json`) write a
   temporary file in the same folder and rename it over the target when it is complete;
-- :func:`replace_dir` builds a whole folder beside the target and swaps it in at the end.
+- :func:`replace_dir` builds a whole folder beside the target and swaps it in at the end;
+- :func:`output_group` makes several outputs all-or-nothing: inside it, every
+  :func:`atomic_write` (and :func:`commit_files`) only stages its file, and when the block ends
+  all staged files are renamed in together (with the signals that stop a run held back), or,
+  when one rename fails, the ones already renamed are rolled back;
+- temporary names hold ``.t2r-<pid>-`` (:func:`temporary_name`): a run removes the ones an
+  interrupted run (a process that no longer exists) left beside its targets
+  (:func:`remove_leftovers`).
 
 Errors are :class:`~t2r_plugin.errors.InvalidInputError` naming the path (one line at the
 command line). Light: the standard library only.
@@ -20,23 +27,50 @@ import contextlib
 import json
 import os
 import os.path as osp
+import re
 import shutil
+import signal
 import tempfile
-from typing import Any, BinaryIO, Callable, Iterator, Sequence, Union
+import uuid
+from typing import Any, BinaryIO, Callable, Iterator, List, Optional, Sequence, Tuple, Union
 
 from t2r_plugin.errors import InvalidInputError
 
 PathLike = Union[str, os.PathLike]
 
 
-def describe_os_error(err: OSError) -> str:
-    """One line for an ``OSError``: ``path: reason`` (both paths for a failed rename)."""
+def describe_os_error(err: OSError, path: Optional[PathLike] = None) -> str:
+    """One line for an ``OSError``: ``path: reason`` (both paths for a failed rename).
+
+    The one formatter of OS errors (the command line and the converters use it). An error
+    that names no file (``write()`` on a full disk) is given ``path``, the output being
+    written, when known.
+    """
     reason = err.strerror or str(err) or type(err).__name__
     if err.filename is not None and err.filename2 is not None:
         return f'{err.filename} -> {err.filename2}: {reason}'
     if err.filename is not None:
         return f'{err.filename}: {reason}'
+    if path is not None:
+        return f'{os.fspath(path)}: {reason}'
     return f'{reason} ({type(err).__name__})' if err.strerror else str(err) or type(err).__name__
+
+
+@contextlib.contextmanager
+def naming_path(path: PathLike) -> Iterator[None]:
+    """Give an ``OSError`` raised in the block that names no file ``path`` as its file name.
+
+    ``write()`` on a full disk raises ``ENOSPC`` without a path; the writers wrap their work in
+    this so that the command line (:func:`describe_os_error`) says which output failed.
+    """
+    try:
+        yield
+    except OSError as err:
+        if err.filename is not None:
+            raise
+        raise OSError(
+            err.errno, err.strerror or str(err) or type(err).__name__, os.fspath(path)
+        ) from None
 
 
 def check_output_file(path: PathLike, what: str = 'output file') -> str:
@@ -96,27 +130,193 @@ def replacement_mode(path: str, default: int) -> int:
         return default & ~current_umask()
 
 
+# --------------------------------------------------------------------------------------------
+# temporary names, leftovers of interrupted runs, signals
+
+
+def temporary_name(path: PathLike, what: str) -> str:
+    """The prefix of a temporary file or folder beside ``path``: ``.<name>.t2r-<pid>-<what>-``.
+
+    The process id tells a later run whether the run that made it still exists
+    (:func:`remove_leftovers`).
+    """
+    return f'.{osp.basename(os.fspath(path))}.t2r-{os.getpid()}-{what}-'
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def remove_leftovers(path: PathLike) -> List[str]:
+    """Remove what an interrupted run left beside ``path``; returns the names removed.
+
+    Recognised: entries named ``.<basename of path>.t2r-<pid>-...`` whose process no longer
+    exists. A moved-aside old version (``-old-``) of a ``path`` that is missing is renamed back
+    (the run stopped between its two renames); the others are deleted.
+    """
+    path = osp.abspath(os.fspath(path))
+    folder, base = osp.split(path)
+    pattern = re.compile(re.escape(f'.{base}.t2r-') + r'(\d+)-(\w+)-')
+    removed = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        match = pattern.match(name)
+        if not match or _alive(int(match.group(1))):
+            continue
+        full = osp.join(folder, name)
+        with contextlib.suppress(OSError):
+            if match.group(2) == 'old' and not osp.lexists(path):
+                os.rename(full, path)
+            elif osp.isdir(full) and not osp.islink(full):
+                shutil.rmtree(full)
+            else:
+                os.remove(full)
+            removed.append(name)
+    return removed
+
+
+_STOP_SIGNALS = tuple(
+    s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, 'SIGHUP', None)) if s
+)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """Hold back SIGINT / SIGTERM / SIGHUP for the block (delivered when it ends).
+
+    Used around the renames that swap outputs in, so that an interruption cannot leave half
+    of them. Where signal masks are not available (not POSIX) the block just runs.
+    """
+    mask = getattr(signal, 'pthread_sigmask', None)
+    if mask is None:
+        yield
+        return
+    old = mask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        mask(signal.SIG_SETMASK, old)
+
+
+# --------------------------------------------------------------------------------------------
+# several outputs, all or nothing
+
+
+class _Group:
+    """The files staged by an :func:`output_group`: ``(temporary file, target)`` pairs."""
+
+    def __init__(self) -> None:
+        self.staged: List[Tuple[str, str]] = []
+
+
+_GROUPS: List[_Group] = []
+
+
+@contextlib.contextmanager
+def output_group() -> Iterator[_Group]:
+    """Make the outputs written in the block all-or-nothing.
+
+    Every :func:`atomic_write` (also ``atomic_write_text`` / ``atomic_write_json``, the
+    pictures and pages of the visualizer) inside the block writes its temporary file and
+    stages it; when the block ends without error, :func:`commit_files` renames all of them in
+    together. On an error (or an interruption) the staged files are deleted and every target
+    keeps its previous content. Groups nest: an inner group's files join the outer one.
+    """
+    group = _Group()
+    _GROUPS.append(group)
+    try:
+        yield group
+    except BaseException:
+        _GROUPS.remove(group)
+        for tmp, _ in group.staged:
+            with contextlib.suppress(OSError):
+                os.remove(tmp)
+        raise
+    _GROUPS.remove(group)
+    if _GROUPS:
+        _GROUPS[-1].staged += group.staged
+    else:
+        commit_files(group.staged)
+
+
+def commit_files(staged: Sequence[Tuple[str, str]]) -> None:
+    """Rename every ``(temporary file, target)`` in, all or none.
+
+    Each existing target is first moved aside (``.<name>.t2r-<pid>-old-...``), then the new
+    file renamed in; if a rename fails, the targets done so far get their old files back and
+    the error is raised. The moved-aside files are deleted at the end. The signals that stop a
+    run are held back meanwhile (:func:`signals_held`). Inside an :func:`output_group` the
+    files are staged for the group instead.
+    """
+    if _GROUPS:
+        _GROUPS[-1].staged += list(staged)
+        return
+    done: List[Tuple[str, Optional[str]]] = []  # (target, its moved-aside old file)
+    with signals_held():
+        try:
+            for tmp, target in staged:
+                old = None
+                if osp.lexists(target) and not osp.isdir(target):
+                    old = osp.join(
+                        osp.dirname(osp.abspath(target)),
+                        temporary_name(target, 'old') + uuid.uuid4().hex[:8],
+                    )
+                    os.rename(target, old)
+                done.append((target, old))
+                os.rename(tmp, target)
+        except BaseException:
+            for target, old in reversed(done):
+                with contextlib.suppress(OSError):
+                    if old is not None:
+                        os.replace(old, target)
+                    elif osp.lexists(target):
+                        os.remove(target)
+            for tmp, _ in staged:
+                with contextlib.suppress(OSError):
+                    os.remove(tmp)
+            raise
+    for _, old in done:
+        if old is not None:
+            with contextlib.suppress(OSError):
+                os.remove(old)
+
+
 def atomic_write(path: PathLike, write: Callable[[BinaryIO], Any]) -> None:
     """Write a file atomically: ``write(f)`` fills a temporary file that replaces ``path``.
 
-    The temporary file lives in the same folder (a rename there is atomic); on any error it is
-    removed and ``path`` keeps its previous content. The new file keeps the mode of the one it
-    replaces, or gets the usual ``0666`` less the umask.
+    The temporary file lives in the same folder (a rename there is atomic); on any error or
+    interruption it is removed and ``path`` keeps its previous content. The new file keeps the
+    mode of the one it replaces, or gets the usual ``0666`` less the umask. Inside an
+    :func:`output_group` the rename waits for the group's end. Leftovers of an interrupted
+    earlier write of ``path`` are removed first.
     """
     path = os.fspath(path)
     folder = osp.dirname(osp.abspath(path))
-    base = osp.basename(path)
-    stem, ext = osp.splitext(base)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f'.{stem}.', suffix=f'.tmp{ext}')
+    remove_leftovers(path)
+    ext = osp.splitext(path)[1]
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=temporary_name(path, 'tmp'), suffix=ext)
     try:
-        with os.fdopen(fd, 'wb') as f:
+        with naming_path(path), os.fdopen(fd, 'wb') as f:
             write(f)
+            f.flush()
+            os.fsync(f.fileno())  # a full disk shows here, not after the rename
         os.chmod(tmp, replacement_mode(path, 0o666))
-        os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.remove(tmp)
         raise
+    commit_files([(tmp, path)])
 
 
 def atomic_write_text(path: PathLike, text: str) -> None:
@@ -133,8 +333,9 @@ def atomic_write_json(path: PathLike, obj: Any, indent: int = 2) -> None:
 def temporary_sibling(path: PathLike, what: str) -> str:
     """A new empty folder next to ``path`` (same file system, so a rename can swap them)."""
     path = osp.abspath(os.fspath(path))
+    remove_leftovers(path)
     try:
-        return tempfile.mkdtemp(dir=osp.dirname(path), prefix=f'.{osp.basename(path)}.{what}-')
+        return tempfile.mkdtemp(dir=osp.dirname(path), prefix=temporary_name(path, what))
     except OSError as err:
         raise InvalidInputError(
             f'{path}: cannot write in {osp.dirname(path)} ({err.strerror or err})'
@@ -147,26 +348,37 @@ def replace_dir(target: PathLike) -> Iterator[str]:
 
     Yields a temporary folder beside ``target``. When the block ends without error the old
     ``target`` (if any) is moved aside, the new folder renamed to ``target``, and the old one
-    deleted; on error the temporary folder is deleted and ``target`` is untouched.
+    deleted (the two renames with the stopping signals held back); on error or interruption
+    the temporary folder is deleted and ``target`` is untouched. A ``target`` that is a
+    symbolic link to a folder keeps its link: the folder it points to is replaced.
     """
     target = osp.abspath(os.fspath(target))
+    if osp.islink(target) and osp.isdir(target):
+        target = osp.realpath(target)
     tmp = temporary_sibling(target, 'new')
     try:
-        yield tmp
+        with naming_path(target):
+            yield tmp
         os.chmod(tmp, replacement_mode(target, 0o777))
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     old = None
-    if osp.lexists(target):
-        old = temporary_sibling(target, 'old')
-        os.rmdir(old)  # a free name on the same file system
-        os.rename(target, old)
     try:
-        os.rename(tmp, target)
+        with signals_held():
+            if osp.lexists(target):
+                old = osp.join(
+                    osp.dirname(target), temporary_name(target, 'old') + uuid.uuid4().hex[:8]
+                )
+                os.rename(target, old)
+            try:
+                os.rename(tmp, target)
+            except BaseException:
+                if old is not None:
+                    os.rename(old, target)
+                    old = None
+                raise
     except BaseException:
-        if old is not None:
-            os.rename(old, target)
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if old is not None:
@@ -174,7 +386,11 @@ def replace_dir(target: PathLike) -> Iterator[str]:
 
 
 def check_replaceable_dir(
-    path: PathLike, overwrite: bool, markers: Sequence[str], what: str = 'output folder'
+    path: PathLike,
+    overwrite: bool,
+    markers: Sequence[str],
+    what: str = 'output folder',
+    option: str = '--overwrite',
 ) -> str:
     """Check, before any work, that a whole folder may be (re)written at ``path``.
 
@@ -187,6 +403,7 @@ def check_replaceable_dir(
         overwrite: Whether an existing output may be replaced (as a whole).
         markers: Entry names one of which an earlier output has.
         what: What is written, for the messages.
+        option: What allows replacing it, for the messages.
 
     Returns:
         The absolute path; its parent folder exists afterwards.
@@ -203,13 +420,14 @@ def check_replaceable_dir(
     entries = os.listdir(path) if osp.isdir(path) else []
     if entries and not overwrite:
         raise InvalidInputError(
-            f'{path}: folder is not empty ({len(entries)} entries); pass --overwrite to replace '
+            f'{path}: folder is not empty ({len(entries)} entries); pass {option} to replace '
             f'it as a whole, or choose a new folder'
         )
     if entries and not set(entries) & set(markers):
         raise InvalidInputError(
-            f'{path}: --overwrite replaces a {what} only, and this folder holds none of '
-            f'{", ".join(markers)}; remove it yourself if it is meant to go'
+            f'{path}: {option} replaces a {what} only, and this folder holds none of '
+            f'{", ".join(markers)}; remove it yourself if it is meant to go, or choose a new '
+            f'folder'
         )
     os.makedirs(osp.dirname(path), exist_ok=True)
     return path

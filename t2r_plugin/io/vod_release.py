@@ -22,10 +22,12 @@ The release layout (VoD devkit, with Talk2Radar's ``prompt/`` folders): every se
 
 from __future__ import annotations
 
+import contextlib
 import os
 import os.path as osp
+import unicodedata
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -112,6 +114,70 @@ def default_feature_names(num_features: int) -> Tuple[str, ...]:
 # points
 
 
+#: The most points one frame may hold (a point file is checked from its size before it is
+#: read): 5 M points are 140 MB of radar (7 floats) or 80 MB of LiDAR (4 floats) rows, far above
+#: a VoD frame (radar: hundreds; LiDAR: ~100 k). ``t2r create-data --max-points`` and
+#: ``t2r infer --max-points`` (or :func:`point_limit`) raise it.
+DEFAULT_MAX_POINTS = 5_000_000
+_MAX_POINTS = [DEFAULT_MAX_POINTS]
+
+
+@contextlib.contextmanager
+def point_limit(max_points: Optional[int]) -> Iterator[None]:
+    """Use ``max_points`` as the cap on points per frame within the block (None: unchanged)."""
+    if max_points is None:
+        yield
+        return
+    if isinstance(max_points, bool) or not isinstance(max_points, int) or max_points < 1:
+        raise InvalidInputError(f'--max-points must be a positive integer, got {max_points!r}')
+    saved = _MAX_POINTS[0]
+    _MAX_POINTS[0] = max_points
+    try:
+        yield
+    finally:
+        _MAX_POINTS[0] = saved
+
+
+def max_points() -> int:
+    """The cap on points per frame now in force (:data:`DEFAULT_MAX_POINTS` unless raised)."""
+    return _MAX_POINTS[0]
+
+
+def check_point_count(count: int, source: str) -> None:
+    """Refuse a frame of more than :func:`max_points` points, naming the option that raises it."""
+    if count > _MAX_POINTS[0]:
+        raise InvalidInputError(
+            f'{source}: {count} points, more than the {_MAX_POINTS[0]} points per frame allowed '
+            f'(pass --max-points N to raise the cap)'
+        )
+
+
+def point_file_size(path: str, num_features: int) -> int:
+    """Check a point file from its size, before reading it; returns its number of points.
+
+    The one check of ``t2r create-data``, ``t2r infer --points``, the dataset's point reading
+    and ``t2r stats``: the file exists and is a regular file (not a FIFO or a device), its
+    size is a whole number of rows, and it holds at most :func:`max_points` points.
+
+    Raises:
+        InvalidInputError: Naming the file and the problem.
+    """
+    if not osp.isfile(path):
+        raise InvalidInputError(
+            f'{path}: point file not found'
+            + ('' if not osp.lexists(path) else ' (a folder, FIFO or device is not a point file)')
+        )
+    size = osp.getsize(path)
+    row_bytes = 4 * num_features
+    if size % row_bytes != 0:
+        raise InvalidInputError(
+            f'{path}: size {size} bytes is not a multiple of {num_features} features x 4 '
+            f'bytes ({row_bytes}); wrong sensor or truncated file'
+        )
+    check_point_count(size // row_bytes, path)
+    return size // row_bytes
+
+
 def points_from_bytes(
     buf: bytes, num_features: int, path: str, allow_empty: bool = False, nonfinite: str = 'error'
 ) -> Tuple[np.ndarray, int]:
@@ -163,8 +229,7 @@ def read_points(
     Returns:
         Array of shape (N, num_features), float32.
     """
-    if not osp.isfile(path):
-        raise InvalidInputError(f'{path}: point file not found')
+    point_file_size(path, num_features)  # before reading: a huge or sparse file is refused
     with open(path, 'rb') as f:
         buf = f.read()
     points, _ = points_from_bytes(buf, num_features, path, allow_empty, nonfinite)
@@ -186,14 +251,7 @@ def check_points_file(path: str, num_features: int, full: bool = True) -> int:
             of the sensor (:func:`~t2r_plugin.datasets.point_checks.check_point_layout`:
             a LiDAR file in a radar folder); else only the size.
     """
-    if not osp.isfile(path):
-        raise InvalidInputError(f'{path}: point file not found')
-    size = osp.getsize(path)
-    if size % (4 * num_features) != 0:
-        raise InvalidInputError(
-            f'{path}: size {size} bytes is not a multiple of {num_features} features x 4 '
-            f'bytes ({4 * num_features}); wrong sensor or truncated file'
-        )
+    count = point_file_size(path, num_features)
     if full:
         from t2r_plugin.datasets.point_checks import check_point_layout
 
@@ -205,9 +263,9 @@ def check_points_file(path: str, num_features: int, full: bool = True) -> int:
         )
         check_point_layout(points, names, path)
         return points.shape[0]
-    if size == 0:
+    if count == 0:
         raise InvalidInputError(f'{path}: empty point cloud (0 points)')
-    return size // (4 * num_features)
+    return count
 
 
 # --------------------------------------------------------------------------------------------
@@ -228,19 +286,26 @@ def clean_prompt(text: str, source: str) -> str:
     """A prompt's text with its whitespace collapsed, checked for what tokenizers choke on.
 
     Byte-order marks (U+FEFF, often left by editors at the start of a file) are removed; a NUL
-    character or a lone surrogate (text that is not valid Unicode) is refused.
+    or another control character (other than whitespace) or a lone surrogate (text that is
+    not valid Unicode) is refused.
 
     Args:
         text: The raw prompt.
         source: ``file:line`` (or a manifest ``file:line``) for the error message.
 
     Raises:
-        InvalidInputError: NUL characters, lone surrogates, or an empty prompt.
+        InvalidInputError: NUL or other control characters, lone surrogates, or an empty
+            prompt.
     """
     if '\x00' in text:
         raise InvalidInputError(
             f'{source}: NUL character in the prompt (column {text.index(chr(0)) + 1})'
         )
+    for column, char in enumerate(text, 1):  # as the inferencer refuses them at run time
+        if unicodedata.category(char) == 'Cc' and not char.isspace():
+            raise InvalidInputError(
+                f'{source}: control character U+{ord(char):04X} in the prompt (column {column})'
+            )
     try:
         text.encode('utf-8')
     except UnicodeEncodeError as err:

@@ -21,6 +21,9 @@ from __future__ import annotations
 import http.client
 import importlib.util
 import logging
+import os
+import os.path as osp
+import re
 import urllib.error
 import urllib.request
 from collections import OrderedDict
@@ -268,13 +271,45 @@ def load_tokenizer(name_or_path: Optional[str]):
     return AutoTokenizer.from_pretrained(source, local_files_only=_cache_only(source))
 
 
+def load_text_model(source: str, local_files_only: bool = False):
+    """``AutoModel.from_pretrained(source)``, refusing a weight file that would run code.
+
+    Transformers reads ``pytorch_model.bin`` with torch's ``weights_only`` loader, whose error
+    names the config and advises ``weights_only=False``; here it is one line naming the file.
+    """
+    from transformers import AutoModel
+
+    try:
+        return AutoModel.from_pretrained(source, local_files_only=local_files_only)
+    except Exception as err:
+        text = str(err)
+        if 'weights_only' not in text and 'Weights only load failed' not in text:
+            raise
+        found = re.search(r'[Uu]nsupported (?:global: )?GLOBAL ([\w.]+)', text)
+        asks = f'the global {found.group(1)}' if found else 'a global that weights never hold'
+        weights = (
+            [
+                osp.join(source, name)
+                for name in sorted(os.listdir(source))
+                if name.endswith('.bin') or name.endswith('.pt') or name.endswith('.pth')
+            ]
+            if osp.isdir(source)
+            else []
+        )
+        raise ValueError(
+            f'{weights[0] if weights else source}: refused to load the text model weights: the '
+            f"file asks for {asks} (it would run code); use the model's .safetensors weights"
+        ) from None
+
+
 class _PromptTokenizer:
     """Tokenizes prompts to fixed-length ids (padding and truncation to ``max_length``)."""
 
     def __init__(self, name_or_path: Optional[str], max_length: int) -> None:
-        if max_length < 2:
+        if isinstance(max_length, bool) or not isinstance(max_length, int) or max_length < 2:
             raise ValueError(
-                f'max_length must be >= 2 (room for the special tokens), got {max_length}'
+                f'model.text_encoder.max_length must be an integer >= 2 (room for the special '
+                f'tokens), got {max_length!r}'
             )
         self.tokenizer = load_tokenizer(name_or_path)
         self.max_length = max_length
@@ -298,6 +333,22 @@ class _PromptTokenizer:
             return_tensors='pt',
         )
         return enc['input_ids'].to(device), enc['attention_mask'].to(device).bool()
+
+
+def check_max_length(max_length: int, encoder, source: str) -> None:
+    """Refuse a ``max_length`` beyond the positions the text model has (one line, at build).
+
+    Args:
+        max_length: Tokens per prompt.
+        encoder: The Hugging Face model (its ``config.max_position_embeddings``).
+        source: The model folder, for the message.
+    """
+    limit = getattr(getattr(encoder, 'config', None), 'max_position_embeddings', None)
+    if isinstance(limit, int) and max_length > limit:
+        raise ValueError(
+            f'model.text_encoder.max_length {max_length} is above the {limit} positions of the '
+            f'text model {source}; use at most {limit}'
+        )
 
 
 def _unique(prompts: List[str]) -> Tuple[List[str], List[int]]:
@@ -344,12 +395,12 @@ class HFTextEncoder(BaseModule):
             raise ValueError(
                 f'HFTextEncoder: pooling must be one of {self.POOLINGS}, got {pooling!r}'
             )
-        from transformers import AutoModel
 
         source = resolve_text_model(model_name_or_path)
         self.model_name_or_path = source
         self.tokenizer = _PromptTokenizer(source, max_length)
-        self.encoder = AutoModel.from_pretrained(source, local_files_only=_cache_only(source))
+        self.encoder = load_text_model(source, local_files_only=_cache_only(source))
+        check_max_length(max_length, self.encoder, source)
         self.out_channels = int(self.encoder.config.hidden_size)
         self.max_length = max_length
         self.pooling = pooling

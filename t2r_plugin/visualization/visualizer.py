@@ -35,6 +35,7 @@ from mmdet3d.visualization import Det3DLocalVisualizer
 from mmengine.logging import print_log
 from mmengine.visualization import Visualizer
 
+from t2r_plugin.io.file_names import id_file_path
 from t2r_plugin.visualization.bev import DEFAULT_RANGE, VELOCITY_DIM, write_png
 from t2r_plugin.visualization.boxes import DEFAULT_LABEL_TOP_K
 from t2r_plugin.visualization.content import DEFAULT_CLASSES, Scene
@@ -160,8 +161,8 @@ class Talk2RadarVisualizer(Det3DLocalVisualizer):
         prompt_id = data_sample.metainfo.get('prompt_id')
         path = out_file or o3d_save_path
         if path:
-            if prompt_id:
-                path = osp.join(osp.dirname(path), f'{prompt_id}.png')
+            if prompt_id:  # an id from data names the file: it must stay in the folder
+                path = id_file_path(osp.dirname(path), prompt_id, '.png', 'prompt_id')
             write_png(image, path)
         elif not show:
             self.add_image(str(prompt_id) if prompt_id else name, image, step)

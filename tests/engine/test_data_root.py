@@ -68,9 +68,13 @@ def test_runner_with_only_data_root_trains_validates_and_tests_on_it(synthetic_s
             assert loop.dataloader.dataset.ann_file == want
             (metric,) = loop.evaluator.metrics
             assert metric.ann_file == want  # the metric follows the dataset it evaluates
-    # the dumped config is self-contained: every dataset names the data root
+    # the dumped config keeps the one data key: it follows `--cfg-options data_root=NEW`
     dumped = Config.fromfile(osp.join(runner.work_dir, osp.basename(cfg.filename)))
-    assert all(dumped[key].dataset.data_root == root for key in LOADERS)
+    assert dumped.data_root == root
+    assert all('data_root' not in dumped[key].dataset for key in LOADERS)
+    dumped.merge_from_dict(dict(data_root='/new/root/'))
+    apply_data_root(dumped)
+    assert all(dumped[key].dataset.data_root == '/new/root/' for key in LOADERS)
 
 
 def test_missing_data_names_the_key_and_the_path_before_the_run(tmp_path):

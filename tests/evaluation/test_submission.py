@@ -7,6 +7,7 @@ import mmengine
 import pytest
 
 from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.evaluation.metrics import SUBMISSION_MARKER
 from t2r_plugin.io.kitti import read_label_file
 from tests.evaluation.metric_helpers import make_infos, run_metric
 
@@ -29,8 +30,9 @@ def test_writes_one_label_file_per_sample_and_computes_nothing(tmp_path):
     out = tmp_path / 'submission' / 'radar5'
     res = run_metric(samples, ann_file=ann, format_only=True, submission_dir=str(out))
     assert res == {'Talk2Radar/num_samples': 12}  # no figures: there is no ground truth
-    names = sorted(os.listdir(out))
+    names = sorted(n for n in os.listdir(out) if n != SUBMISSION_MARKER)
     assert names == [f'{f:05d}.txt' for f in range(12)]  # one prompt per frame: frame ids
+    assert (out / SUBMISSION_MARKER).is_file()  # what a later format_only may replace
     for name in names:
         # the same detections as the evaluated run wrote, 16 columns with the score
         assert (out / name).read_text() == (evaluated_dir / name).read_text()
@@ -45,7 +47,9 @@ def test_several_prompts_per_frame_are_named_by_prompt_id(tmp_path):
     samples = make_infos(ann, num_frames=4, prompts_per_frame=3)
     out = tmp_path / 'sub'
     run_metric(samples, ann_file=ann, format_only=True, submission_dir=str(out))
-    assert sorted(os.listdir(out)) == [f'{f:05d}_{k}.txt' for f in range(4) for k in range(3)]
+    assert sorted(os.listdir(out)) == [SUBMISSION_MARKER] + [
+        f'{f:05d}_{k}.txt' for f in range(4) for k in range(3)
+    ]
 
 
 def test_a_new_submission_replaces_the_folder_and_a_failed_one_leaves_it(tmp_path):
@@ -53,9 +57,16 @@ def test_a_new_submission_replaces_the_folder_and_a_failed_one_leaves_it(tmp_pat
     samples = make_infos(ann, num_frames=6)
     out = tmp_path / 'sub'
     out.mkdir()
+    (out / 'notes.txt').write_text('a folder of my own\n')
+    # a folder this metric did not write is refused before any work, and left as it was
+    with pytest.raises(InvalidInputError, match='replaces a submission folder only'):
+        run_metric(samples, ann_file=ann, format_only=True, submission_dir=str(out))
+    assert os.listdir(out) == ['notes.txt']
+    (out / 'notes.txt').unlink()
+    run_metric(samples, ann_file=ann, format_only=True, submission_dir=str(out))
     (out / 'stale.txt').write_text('from an earlier split\n')
     run_metric(samples, ann_file=ann, format_only=True, submission_dir=str(out))
-    assert sorted(os.listdir(out)) == [f'{f:05d}.txt' for f in range(6)]
+    assert sorted(os.listdir(out)) == [SUBMISSION_MARKER] + [f'{f:05d}.txt' for f in range(6)]
     before = {n: (out / n).read_text() for n in os.listdir(out)}
 
     # a run that fails (a sample predicted twice) keeps the previous submission

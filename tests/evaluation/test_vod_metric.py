@@ -154,7 +154,8 @@ def test_format_only_writes_the_test_split_predictions(vod_set, tmp_path):
     )
     assert res == {'VoD/num_samples': len(ds)}  # nothing to compute without ground truth
     frame_ids = vod_set.split_ids('test')
-    assert sorted(os.listdir(out)) == sorted(f + '.txt' for f in frame_ids)
+    # one file per frame, and the marker that lets a later format_only replace the folder
+    assert sorted(os.listdir(out)) == sorted([f + '.txt' for f in frame_ids] + ['.t2r-submission'])
     written = [read_label_file(str(out / f'{f}.txt'), prediction=True) for f in frame_ids]
     assert sum(len(w) for w in written) > 0
     assert all(o.score is not None for w in written for o in w)

@@ -101,8 +101,7 @@ def pytest_terminal_summary(terminalreporter):
     tally = probe_tally(PROBE_OUTCOMES)
     terminalreporter.write_sep('-', 'hardening probe')
     terminalreporter.write_line(
-        f'{tally["cases"]} cases: '
-        + ', '.join(f'{n} {k}' for k, n in sorted(tally['by_class'].items()))
+        f'{tally["cases"]} cases: ' + ', '.join(f'{n} {k}' for k, n in tally['by_class'].items())
     )
     for surface, counts in tally['by_surface'].items():
         terminalreporter.write_line(

@@ -29,14 +29,36 @@ def metric_samples(indices: Sequence[int], boxes_per_sample: int = 1) -> List[di
 PROBE_OUTCOMES: List[dict] = []
 
 
+#: The verdicts of a case: the two passing ones, then the defect classes of ``classify``.
+VERDICTS = (
+    'clear error',
+    'documented fallback',
+    'security',
+    'data loss',
+    'silent wrong result',
+    'traceback',
+    'unclear',
+)
+
+
+def verdict_of(klass: str, detail: str) -> str:
+    """A case's verdict: its class, or for a defect the defect's class (``security`` ...)."""
+    if klass != 'defect':
+        return klass
+    kind = detail.split(':', 1)[0].strip()
+    return kind if kind in VERDICTS else 'unclear'
+
+
 def probe_tally(outcomes: Sequence[dict]) -> dict:
-    """Counts of the probe's outcomes: in all, by class, and per surface."""
-    by_class: dict = {}
+    """Counts of the probe's outcomes: in all, by verdict (every verdict, 0 included), and
+    per surface."""
+    by_class: dict = {v: 0 for v in VERDICTS}
     by_surface: dict = {}
     for item in outcomes:
-        by_class[item['outcome']] = by_class.get(item['outcome'], 0) + 1
+        verdict = item.get('verdict', item['outcome'])
+        by_class[verdict] = by_class.get(verdict, 0) + 1
         surface = by_surface.setdefault(item['surface'], {})
-        surface[item['outcome']] = surface.get(item['outcome'], 0) + 1
+        surface[verdict] = surface.get(verdict, 0) + 1
     return dict(cases=len(outcomes), by_class=by_class, by_surface=by_surface)
 
 

@@ -42,7 +42,7 @@ import pytest
 from t2r_plugin.errors import InvalidInputError
 from tests import REPO
 
-from .probe_helpers import PROBE_OUTCOMES, lidar_like_points, metric_samples
+from .probe_helpers import PROBE_OUTCOMES, lidar_like_points, metric_samples, verdict_of
 
 SENSOR = 'radar_5frames'
 CAR = 'Car 0.00 0 -1.57 100.0 200.0 300.0 400.0 1.50 1.80 4.00 1.0 1.6 12.0 -1.57'
@@ -1756,7 +1756,13 @@ def test_probe(probe_case: Case, pristine, tmp_path, checkpoints, demo_config):
     klass, detail = classify(probe_case, obs, ctx)
     expected = 'clear error' if probe_case.expect == 'error' else 'documented fallback'
     PROBE_OUTCOMES.append(
-        dict(surface=probe_case.surface, case=probe_case.name, outcome=klass, detail=detail[:300])
+        dict(
+            surface=probe_case.surface,
+            case=probe_case.name,
+            outcome=klass,
+            verdict=verdict_of(klass, detail),
+            detail=detail[:300],
+        )
     )
     assert klass == expected, f'{probe_case.surface} / {probe_case.name}: {klass}: {detail}'
     assert len(CASES) >= 150

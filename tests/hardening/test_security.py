@@ -19,7 +19,8 @@ from mmengine.config import Config
 
 from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.evaluation.metrics import Talk2RadarMetric
-from t2r_plugin.io.safe_load import check_file_id, load_info_file, safe_unpickle
+from t2r_plugin.io.file_names import check_file_id
+from t2r_plugin.io.safe_load import load_info_file, safe_unpickle
 from tests import REPO
 
 from .probe_helpers import metric_samples

@@ -137,7 +137,7 @@ def generate_dataset(
             out_dir, num_frames, seed, prompts_per_frame, sensors, root_imagesets, prompts
         )
     except OSError as err:
-        raise InvalidInputError(describe_os_error(err)) from None
+        raise InvalidInputError(describe_os_error(err, out_dir)) from None
 
 
 def _generate(

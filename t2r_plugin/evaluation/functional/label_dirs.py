@@ -17,7 +17,13 @@ import shutil
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
 from t2r_plugin.errors import InvalidInputError
-from t2r_plugin.io.outputs import check_output_file, temporary_sibling
+from t2r_plugin.io.file_names import id_file_path
+from t2r_plugin.io.outputs import (
+    check_output_file,
+    commit_files,
+    naming_path,
+    temporary_sibling,
+)
 
 #: The folder names of KITTI ground truth inside a sensor folder's ``training``/``testing``.
 GROUND_TRUTH_FOLDER = 'label_2'
@@ -127,15 +133,20 @@ def write_label_folder(folder: str, files: Dict[str, str]) -> None:
     """Write ``name -> text`` as ``folder/<name>.txt``, all or nothing.
 
     Every file is written into a temporary folder beside ``folder`` first; only when all are
-    complete are they moved in (one rename each). Other files in ``folder`` stay.
+    complete are they moved in together (:func:`t2r_plugin.io.outputs.commit_files`: a
+    failing rename rolls back the others). Other files in ``folder`` stay.
     """
     os.makedirs(folder, exist_ok=True)
     tmp = temporary_sibling(folder, 'labels')
     try:
-        for name, text in files.items():
-            with open(osp.join(tmp, f'{name}.txt'), 'w', encoding='utf-8') as f:
-                f.write(text)
-        for name in files:
-            os.replace(osp.join(tmp, f'{name}.txt'), osp.join(folder, f'{name}.txt'))
+        with naming_path(folder):  # a full disk names the folder
+            for name, text in files.items():
+                path = id_file_path(tmp, name, '.txt', 'label file name')
+                with open(path, 'w', encoding='utf-8') as f:
+                    f.write(text)
+        # all renamed in, or none (a failing rename rolls back the others)
+        commit_files(
+            [(osp.join(tmp, f'{name}.txt'), osp.join(folder, f'{name}.txt')) for name in files]
+        )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

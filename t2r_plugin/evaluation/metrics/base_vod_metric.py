@@ -11,7 +11,6 @@ with :class:`~t2r_plugin.evaluation.functional.vod_eval.VoDEvaluator`.
 
 from __future__ import annotations
 
-import os
 import os.path as osp
 from collections import Counter
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -42,8 +41,8 @@ from t2r_plugin.evaluation.functional.vod_eval import (
 )
 from t2r_plugin.evaluation.functional.vod_eval import METRICS as VOD_METRICS
 from t2r_plugin.evaluation.metrics.base import InfoFileMetric, sample_field
-from t2r_plugin.io.outputs import replace_dir
-from t2r_plugin.io.safe_load import check_file_id
+from t2r_plugin.io.file_names import check_file_id, id_file_path
+from t2r_plugin.io.outputs import check_replaceable_dir, replace_dir
 
 LABEL_FILE_NAMES = ('auto', 'frame_id', 'prompt_id', 'sample_idx')
 
@@ -163,6 +162,8 @@ class BaseVoDMetric(InfoFileMetric):
             return
         source = f'{type(self).__name__} ({self.ann_file})'
         check_label_output_dirs(outputs, ground_truth_dirs(data), source)
+        if self.format_only:  # a folder of someone's files is never replaced
+            check_submission_dir(self.submission_dir)
         for what, folder in outputs:
             prepare_output_dir(folder, what, source)
 
@@ -340,7 +341,10 @@ class BaseVoDMetric(InfoFileMetric):
         """Write one 16-column KITTI label file per sample into ``submission_dir``.
 
         The files go to a sibling folder first, which then replaces ``submission_dir``: a run
-        that fails midway leaves an earlier submission as it was.
+        that fails midway leaves an earlier submission as it was. Only a folder that is
+        missing, empty or an earlier submission (it holds :data:`SUBMISSION_MARKER`) is
+        replaced (:func:`check_submission_dir`, also called when the info file is read, before
+        any work).
 
         Raises:
             InvalidInputError: No predictions, or a sample predicted twice.
@@ -353,15 +357,34 @@ class BaseVoDMetric(InfoFileMetric):
             )
         order = sorted(by_idx)
         names = self._file_names([self._info(i) for i in order])
-        target = osp.abspath(self.submission_dir)
-        os.makedirs(osp.dirname(target), exist_ok=True)
+        target = check_submission_dir(self.submission_dir)
         with replace_dir(target) as staging:
+            with open(osp.join(staging, SUBMISSION_MARKER), 'w', encoding='utf-8') as f:
+                f.write(f'KITTI label files written by {type(self).__name__} (format_only)\n')
             for name, idx in zip(names, order):
                 pred = round_trip(by_idx[idx]['pred'])
-                write_annotation(osp.join(staging, f'{name}.txt'), pred, with_score=True)
+                path = id_file_path(staging, name, '.txt', self.label_file_names, self.ann_file)
+                write_annotation(path, pred, with_score=True)
         print_log(
             f'{type(self).__name__}: wrote {len(order)} KITTI label files (format_only, no '
             f'metrics) to {target}',
             logger='current',
         )
         return {'num_samples': len(order)}
+
+
+#: The file a submission folder holds: ``format_only`` replaces only a folder with it (or an
+#: empty or missing one), never a folder of other files given by mistake.
+SUBMISSION_MARKER = '.t2r-submission'
+
+
+def check_submission_dir(path: str) -> str:
+    """The absolute ``submission_dir``, if it may be (re)written; its parent is created.
+
+    Raises:
+        InvalidInputError: A file at ``path``, or a non-empty folder that is not an earlier
+            submission (no :data:`SUBMISSION_MARKER`).
+    """
+    return check_replaceable_dir(
+        path, True, (SUBMISSION_MARKER,), 'submission folder', 'format_only (submission_dir)'
+    )

@@ -65,6 +65,8 @@ class GatedGraphFusion(BaseFusion):
         super().__init__(in_channels, text_channels, text_pool, init_cfg)
         if graph not in self.GRAPHS:
             raise ValueError(f'GatedGraphFusion: graph must be one of {self.GRAPHS}, got {graph!r}')
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise ValueError(f'GatedGraphFusion: k must be an integer >= 1, got {k!r}')
         self.k = k
         self.graph = graph
         conv = dict(conv_cfg=dict(type='Conv2d'), norm_cfg=norm_cfg, act_cfg=act_cfg)
@@ -85,6 +87,12 @@ class GatedGraphFusion(BaseFusion):
         Returns:
             Tensor: ``(B, C, H, W)``.
         """
+        if self.graph == 'max_relative' and self.k >= max(x.shape[-2:]):
+            # no cell has a neighbour: the graph branch would be zeros, silently
+            raise ValueError(
+                f'GatedGraphFusion: k={self.k} is not smaller than the {x.shape[-2]} x '
+                f'{x.shape[-1]} BEV map, so no cell has a graph neighbour; use a smaller k'
+            )
         agg = max_relative_aggregate(x, self.k) if self.graph == 'max_relative' else x
         updated = self.w_update(self.w_agg(agg))
         return self.w_out(torch.cat([updated, x], dim=1))

@@ -1,0 +1,95 @@
+"""Bounded resources (issue 24, item 6): prompts run in chunks, point files checked by size.
+
+Many prompts: the answers do not depend on how the prompts are chunked, and 10,000 prompts run
+in bounded memory (a subprocess reports its peak; one batch of them took 22.8 GB before the
+chunks). Point files: see the probe's ``resources`` cases.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from t2r_plugin.apis import Talk2RadarInferencer
+from t2r_plugin.apis.inferencer import DEFAULT_PROMPT_BATCH
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
+
+CONFIG = str(config_file(DEMO_CONFIG))
+REPO = Path(__file__).resolve().parents[2]
+PROMPTS = [
+    'the car on the left',
+    'pedestrians moving away from us',
+    'the cyclist ahead',
+    'the parked car 10 m ahead',
+    'the person crossing on the right',
+]
+
+
+@pytest.fixture(scope='module')
+def points(synthetic_set):
+    return str(sorted(Path(synthetic_set.frame_dir('velodyne')).iterdir())[0])
+
+
+def test_prompt_chunks_give_the_answers_of_one_batch(points):
+    inferencer = Talk2RadarInferencer(CONFIG)  # initialised weights: every prompt answers
+    assert inferencer.prompt_batch == DEFAULT_PROMPT_BATCH == 16
+    inferencer.prompt_batch = len(PROMPTS)
+    together = inferencer(points, PROMPTS, score_thr=0.0)
+    inferencer.prompt_batch = 2  # chunks of 2, 2, 1
+    chunked = inferencer(points, PROMPTS, score_thr=0.0)
+    assert [r['prompt'] for r in chunked] == PROMPTS
+    assert sum(len(r['scores_3d']) for r in together) > 0
+    for a, b in zip(together, chunked, strict=True):
+        np.testing.assert_allclose(a['bboxes_3d'], b['bboxes_3d'], rtol=1e-4, atol=1e-4)
+        np.testing.assert_allclose(a['scores_3d'], b['scores_3d'], rtol=1e-4, atol=1e-5)
+        assert a['labels_3d'] == b['labels_3d']
+
+
+def test_prompt_batch_must_be_a_positive_integer():
+    for bad in (0, -3, 2.5, True, '4'):
+        with pytest.raises(ValueError, match='--prompt-batch must be a positive integer'):
+            Talk2RadarInferencer(CONFIG, prompt_batch=bad)
+
+
+#: The demo model on a coarse grid (1.28 m pillars, 40 x 40): the same parts, fast per prompt.
+_MANY = """
+import resource, sys
+from mmengine.config import Config
+from t2r_plugin.apis import Talk2RadarInferencer
+cfg = Config.fromfile(sys.argv[1])
+v = [1.28, 1.28, 5]
+m = cfg.model
+m.data_preprocessor.voxel_layer.voxel_size = v
+m.pts_voxel_encoder.voxel_size = v
+m.pts_middle_encoder.output_shape = [40, 40]
+m.pts_bbox_head.bbox_coder.voxel_size = v[:2]
+m.train_cfg.pts.update(grid_size=[40, 40, 1], voxel_size=v)
+m.test_cfg.pts.voxel_size = v[:2]
+n = int(sys.argv[3])
+inferencer = Talk2RadarInferencer(cfg)
+prompts = ['the car on the left', 'the cyclist ahead', 'people walking', 'the van'] * (n // 4)
+results = inferencer(sys.argv[2], prompts, score_thr=0.0)
+assert len(results) == n and [r['prompt'] for r in results] == prompts
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+"""
+
+
+@pytest.mark.slow
+def test_ten_thousand_prompts_run_in_bounded_memory(points):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    peaks = {}
+    for n in (16, 10_000):
+        proc = subprocess.run(
+            [sys.executable, '-c', _MANY, CONFIG, points, str(n)],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=3600,
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        peaks[n] = int(proc.stdout.split()[-1])  # MB
+    # one chunk's memory, plus the results: not 10,000 / 16 times more
+    assert peaks[10_000] < peaks[16] + 1024, peaks
