@@ -16,9 +16,10 @@ import pytest
 from t2r_plugin.apis import Talk2RadarInferencer
 from t2r_plugin.apis.inferencer import DEFAULT_PROMPT_BATCH
 from t2r_plugin.config_files import DEMO_CONFIG, config_file
+from tests import REPO
 
 CONFIG = str(config_file(DEMO_CONFIG))
-REPO = Path(__file__).resolve().parents[2]
+
 PROMPTS = [
     'the car on the left',
     'pedestrians moving away from us',
