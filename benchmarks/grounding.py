@@ -86,7 +86,8 @@ def variant_config(
 
     ``augment`` (one of `AUGMENTS`) sets the training augmentation; None keeps the demo's.
     """
-    from t2r_plugin.demo import DEMO_CONFIG, PGF_DEMO_CONFIG, demo_config
+    from t2r_plugin.config_files import DEMO_CONFIG
+    from t2r_plugin.demo import PGF_DEMO_CONFIG, demo_config
 
     fusion = FUSIONS[name]
     cfg = demo_config(
@@ -201,7 +202,8 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     args = parser.parse_args(argv)
     if args.device == 'cpu':
         os.environ['CUDA_VISIBLE_DEVICES'] = ''  # before mmengine looks for a GPU
-    from t2r_plugin.demo import DEMO_CONFIG, train_and_evaluate
+    from t2r_plugin.config_files import DEMO_CONFIG
+    from t2r_plugin.demo import train_and_evaluate
     from t2r_plugin.errors import InvalidInputError
 
     start = time.time()

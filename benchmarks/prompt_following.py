@@ -68,7 +68,8 @@ METRIC_PREFIX = 'Talk2Radar/'
 
 def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: int, val_samples):
     """The demo config of a variant, trained for ``iters`` iterations."""
-    from t2r_plugin.demo import DEMO_CONFIG, PGF_DEMO_CONFIG, demo_config
+    from t2r_plugin.config_files import DEMO_CONFIG
+    from t2r_plugin.demo import PGF_DEMO_CONFIG, demo_config
 
     base, stage, grouped = VARIANTS[name]
     cfg = demo_config(

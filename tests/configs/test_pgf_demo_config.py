@@ -11,8 +11,9 @@ from mmengine.registry import init_default_scope
 from mmengine.runner import Runner
 
 import t2r_plugin.registration  # noqa: F401
+from t2r_plugin.config_files import DEMO_CONFIG, config_file
 from t2r_plugin.datasets.samplers import FrameGroupedSampler
-from t2r_plugin.demo import DEMO_CONFIG, PGF_DEMO_CONFIG, config_file, demo_config
+from t2r_plugin.demo import PGF_DEMO_CONFIG, demo_config
 from t2r_plugin.evaluation.functional.prompt_following import ATTRIBUTES, evaluate_prompt_following
 from t2r_plugin.models import PlaceGatedFusion
 from t2r_plugin.testing import short_run, single_thread

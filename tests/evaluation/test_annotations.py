@@ -10,9 +10,8 @@ from mmdet3d.structures import (
     points_cam2img,
 )
 
-from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.errors import EvaluationWarning, InvalidInputError
 from t2r_plugin.evaluation.functional.annotations import (
-    EvaluationWarning,
     annotation_from_instances,
     annotation_from_objects,
     annotation_lines,

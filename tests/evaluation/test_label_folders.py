@@ -6,9 +6,9 @@ import os
 import pytest
 
 from t2r_plugin.cli import main
-from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.errors import EvaluationWarning, InvalidInputError
 from t2r_plugin.evaluation.functional.annotations import annotation_from_objects
-from t2r_plugin.evaluation.functional.vod_eval import EvaluationWarning, evaluate_label_folders
+from t2r_plugin.evaluation.functional.vod_eval import evaluate_label_folders
 from t2r_plugin.io.kitti import parse_label_lines
 from t2r_plugin.testing import random_label_frames, write_label_folders
 

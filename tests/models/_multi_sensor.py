@@ -5,7 +5,8 @@ import copy
 import torch
 
 from t2r_plugin.testing import crop_point_cloud_range, load_config, synthetic_frame
-from tests.models._text_detectors import PROMPTS, REPO
+from tests import REPO
+from tests.models._text_detectors import PROMPTS
 
 DEMO = REPO / (
     'configs/demo/'

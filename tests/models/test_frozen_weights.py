@@ -14,7 +14,8 @@ from mmengine.runner import load_checkpoint, save_checkpoint
 
 import t2r_plugin.registration  # noqa: F401  (allowlists mmengine's checkpoint globals)
 from t2r_plugin.config_files import DEMO_CONFIG, config_file
-from t2r_plugin.models.frozen_weights import METADATA_KEY, FrozenWeightsMismatchError, weights_sha1
+from t2r_plugin.errors import FrozenWeightsMismatchError
+from t2r_plugin.models.frozen_weights import METADATA_KEY, weights_sha1
 from t2r_plugin.testing import load_config
 
 ENCODER = 'text_encoder.encoder.'

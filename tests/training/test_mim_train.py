@@ -19,14 +19,8 @@ from pathlib import Path
 import pytest
 
 from t2r_plugin.config_files import DEMO_CONFIG
-from tests.training.train_setup import (
-    REPO,
-    load_checkpoint,
-    run_command,
-    subprocess_env,
-    tail,
-    venv_bin,
-)
+from tests import REPO
+from tests.training.train_setup import load_checkpoint, run_command, subprocess_env, tail, venv_bin
 
 pytestmark = pytest.mark.slow
 

@@ -36,10 +36,9 @@ from typing import Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.errors import EvaluationWarning, InvalidInputError
 from t2r_plugin.evaluation.functional.annotations import (
     Annotation,
-    EvaluationWarning,
     empty_annotation,
     read_annotation,
 )
