@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import html as html_text
 import os
-import textwrap
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
@@ -32,6 +31,29 @@ from t2r_plugin.visualization.camera import BOX_EDGES, FRONT_DIAGONALS
 LAYER_COLOURS = ('#ff7f0e', '#9467bd', '#8c564b', '#e377c2', '#17becf', '#bcbd22', '#e6ab02')
 #: Point columns of VoD radar files, for the points' hover text.
 _RADAR_NAMES = ('x', 'y', 'z', 'RCS', 'v_r', 'v_r_comp', 'time')
+
+
+def plotly_text(text: str) -> str:
+    """``text`` safe in a plotly label: ``&``, ``<`` and ``>`` as entities, quotes as they are.
+
+    Plotly reads labels as a small HTML subset and decodes ``&amp;`` / ``&lt;`` / ``&gt;``
+    but shows ``&quot;`` literally, so quotes are left alone (they open no markup there).
+    """
+    return html_text.escape(text, quote=False)
+
+
+def shorten(text: str, width: int) -> str:
+    """``text`` in at most ``width`` characters, cut at a word boundary with `` ...``.
+
+    Unlike ``textwrap.shorten``, a first word longer than ``width`` is cut inside the word
+    rather than dropped (which left only the placeholder).
+    """
+    text = ' '.join(text.split())
+    if len(text) <= width:
+        return text
+    room = width - 4
+    cut = text.rfind(' ', 0, room + 1)
+    return (text[:cut] if cut > 0 else text[:room]) + ' ...'
 
 
 def _speed(value: float) -> str:
@@ -189,9 +211,9 @@ def scene_page(
     referents: List[np.ndarray] = []
     for k, res in enumerate(results):
         prompt = str(res.get('prompt') or ('(no prompt)' if 'prompt' in res else f'prompt {k}'))
-        heading = html_text.escape(textwrap.shorten(prompt, 60, placeholder=' ...'))
+        heading = plotly_text(shorten(prompt, 60))
         colour = LAYER_COLOURS[k % len(LAYER_COLOURS)]
-        short = textwrap.shorten(prompt, 48, placeholder=' ...')
+        short = shorten(prompt, 48)
         boxes = as_boxes(res.get('bboxes_3d'))
         if boxes is not None and len(boxes):
             scores = np.asarray(res.get('scores_3d', np.ones(len(boxes))), dtype=float)
@@ -201,7 +223,7 @@ def scene_page(
         else:
             scores = labels = None
         group = f'prompt{k}'
-        name = f'{k + 1}: {html_text.escape(short)} ({0 if boxes is None else len(boxes)} boxes)'
+        name = f'{k + 1}: {plotly_text(short)} ({0 if boxes is None else len(boxes)} boxes)'
         if boxes is not None and len(boxes):
             texts = _box_texts(points, boxes, labels, scores, class_names, heading)
             traces.append(_box_trace(go, boxes, texts, colour, name, group, 'solid'))
@@ -230,7 +252,7 @@ def scene_page(
     )  # fmt: skip
     fig = go.Figure(traces)
     fig.update_layout(
-        title=dict(text=html_text.escape(title or f'{len(results)} prompt(s)'), font=dict(size=14)),
+        title=dict(text=plotly_text(title or f'{len(results)} prompt(s)'), font=dict(size=14)),
         scene=dict(
             aspectmode='data',
             xaxis_title='x forward (m)',

@@ -173,3 +173,21 @@ def test_the_error_check_sees_javascript_errors(tmp_path):
     pixels, dom, errors = open_page(page, tmp_path)
     assert errors == ['Uncaught TypeError: boom']
     assert (pixels.astype(int).sum(-1) < 720).mean() < 0.05  # and an empty page looks empty
+
+
+def test_page_labels_keep_quotes_and_a_long_first_word():
+    points, results = frame()
+    long_word = 'Supercalifragilisticexpialidociouslylongnamedvehicle'  # 52 characters
+    results = [
+        dict(results[0], prompt='the "red" car & <b>its</b> driver'),
+        dict(results[1], prompt=f'{long_word} on the left'),
+    ]
+    fig = scene_page(points, results, title='the "frame"')
+    names = [t.name for t in fig.data if t.showlegend is not False]
+    # quotes as typed (plotly shows &quot; literally), markup characters as entities
+    assert names[1].startswith('1: the "red" car &amp; &lt;b&gt;its&lt;/b&gt; driver (1 boxes)')
+    assert fig.layout.title.text == 'the "frame"'
+    # a first word longer than the legend's 48 characters is cut, not dropped
+    assert names[3].startswith(f'2: {long_word[:44]} ... (1 boxes)'), names[3]
+    hover = [t for t in fig.data if t.legendgroup == 'prompt1'][1].hovertext[0]
+    assert hover.startswith(long_word)
