@@ -115,6 +115,24 @@ def test_several_prompts_per_frame_name_files_by_prompt(tmp_path):
         )
 
 
+def test_breakdowns_are_computed_in_both_areas_by_default(tmp_path):
+    ann = str(tmp_path / 'infos.pkl')
+    samples = make_infos(ann, num_frames=6)
+    both = run_metric(samples, ann_file=ann)
+    for area in ('EAA', 'DCA'):
+        assert f'Talk2Radar/{area}/prompt_motion/num_samples' in both
+        assert f'Talk2Radar/{area}/depth_10-20m/Car_3d_R11' in both
+    eaa = run_metric(samples, ann_file=ann, breakdown_area='EAA')
+    assert not any(k.startswith('Talk2Radar/DCA/prompt_') for k in eaa)
+    assert (
+        eaa['Talk2Radar/EAA/depth_10-20m/Car_3d_R11']
+        == both['Talk2Radar/EAA/depth_10-20m/Car_3d_R11']
+    )
+    for bad in ('BEV', (), ('EAA', 'EAA')):
+        with pytest.raises(ValueError, match='breakdown_area must be EAA, DCA or both'):
+            run_metric(samples, ann_file=ann, breakdown_area=bad)
+
+
 def test_bad_input(tmp_path):
     ann = str(tmp_path / 'infos.pkl')
     samples = make_infos(ann, num_frames=4)

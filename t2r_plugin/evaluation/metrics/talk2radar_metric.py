@@ -9,7 +9,7 @@ breakdowns by prompt type and by depth bin. Result keys: docs/evaluation.md.
 from __future__ import annotations
 
 import dataclasses
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from mmdet3d.registry import METRICS
@@ -50,7 +50,8 @@ class Talk2RadarMetric(BaseVoDMetric):
             velocity; the info's ``prompt_tags``, else the keyword rule of
             :func:`t2r_plugin.datasets.prompt_tags.infer_prompt_tags`) and ``depth`` (boxes
             whose camera depth lies in each of ``depth_bins``).
-        breakdown_area: ``EAA`` or ``DCA``: the area the breakdowns are computed in.
+        breakdown_area: The area(s) the breakdowns are computed in: ``EAA``, ``DCA`` or both
+            (the default, since the paper does not say which area its breakdown tables use).
         depth_bins: ``(z_min, z_max)`` pairs in metres, ``z_max=None`` for an open bin.
         metrics: Any of ``3d``, ``bev``, ``2d`` (image-box AP), ``aos``.
         format_only: Compute nothing: write each sample's predictions as a KITTI label file
@@ -75,7 +76,7 @@ class Talk2RadarMetric(BaseVoDMetric):
         gt_label_dir: Optional[str] = None,
         label_file_names: str = 'auto',
         breakdowns: Sequence[str] = BREAKDOWNS,
-        breakdown_area: str = 'EAA',
+        breakdown_area: Union[str, Sequence[str]] = ('EAA', 'DCA'),
         depth_bins: Sequence[Tuple[float, Optional[float]]] = DEPTH_BINS,
         metrics: Sequence[str] = VOD_METRICS,
         format_only: bool = False,
@@ -102,10 +103,13 @@ class Talk2RadarMetric(BaseVoDMetric):
         if bad:
             raise ValueError(f'unknown breakdowns {bad}; choose from {BREAKDOWNS}')
         areas = {a.key: a for a in (ENTIRE_AREA, DRIVING_CORRIDOR)}
-        if breakdown_area not in areas:
-            raise ValueError(f'breakdown_area must be EAA or DCA, got {breakdown_area!r}')
+        chosen = (breakdown_area,) if isinstance(breakdown_area, str) else tuple(breakdown_area)
+        if not chosen or any(a not in areas for a in chosen) or len(set(chosen)) != len(chosen):
+            raise ValueError(
+                f'breakdown_area must be EAA, DCA or both (a sequence), got {breakdown_area!r}'
+            )
         self.breakdowns = tuple(breakdowns)
-        self.breakdown_area = areas[breakdown_area]
+        self.breakdown_areas = tuple(areas[a] for a in chosen)
         self.depth_bins = tuple(
             (float(lo), None if hi is None else float(hi)) for lo, hi in depth_bins
         )
@@ -123,8 +127,19 @@ class Talk2RadarMetric(BaseVoDMetric):
         metrics: Dict[str, float],
         table: List[str],
     ) -> None:
-        """The breakdowns by prompt type and by depth bin (3D AP, in ``breakdown_area``)."""
-        base = self.breakdown_area
+        """The breakdowns by prompt type and by depth bin (3D AP, in each ``breakdown_area``)."""
+        for base in self.breakdown_areas:
+            self._add_area_figures(evaluator, infos, metrics, table, base)
+
+    def _add_area_figures(
+        self,
+        evaluator: VoDEvaluator,
+        infos: Sequence[dict],
+        metrics: Dict[str, float],
+        table: List[str],
+        base: EvalArea,
+    ) -> None:
+        """The breakdowns of one area (keys ``<area>/prompt_<tag>/...``, ``<area>/depth_...``)."""
         if 'prompt_type' in self.breakdowns:
             tags = [set(self._tags(info)) for info in infos]
             for tag in TAGS:
@@ -137,7 +152,7 @@ class Talk2RadarMetric(BaseVoDMetric):
                     metrics.update(self._breakdown(evaluator, area, mask))
             table.append(
                 self._breakdown_table(
-                    [f'{base.key}/prompt_{t}' for t in TAGS], metrics, 'prompt type'
+                    [f'{base.key}/prompt_{t}' for t in TAGS], metrics, f'prompt type ({base.key})'
                 )
             )
         if 'depth' in self.breakdowns:
@@ -149,7 +164,7 @@ class Talk2RadarMetric(BaseVoDMetric):
                 )
                 keys.append(area.key)
                 metrics.update(self._breakdown(evaluator, area, None))
-            table.append(self._breakdown_table(keys, metrics, 'depth (camera z)'))
+            table.append(self._breakdown_table(keys, metrics, f'depth (camera z, {base.key})'))
 
     @staticmethod
     def _breakdown(
