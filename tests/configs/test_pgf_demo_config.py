@@ -8,12 +8,12 @@ import pytest
 from mmdet3d.registry import DATASETS
 from mmengine.config import Config
 from mmengine.registry import init_default_scope
-from mmengine.runner import Runner
 
 import t2r_plugin.registration  # noqa: F401
 from t2r_plugin.config_files import DEMO_CONFIG, config_file
 from t2r_plugin.datasets.samplers import FrameGroupedSampler
 from t2r_plugin.demo import PGF_DEMO_CONFIG, demo_config
+from t2r_plugin.engine.runner import Talk2RadarRunner, apply_data_root
 from t2r_plugin.evaluation.functional.prompt_following import ATTRIBUTES, evaluate_prompt_following
 from t2r_plugin.models import PlaceGatedFusion
 from t2r_plugin.testing import short_run, single_thread
@@ -31,6 +31,7 @@ def test_the_config_names_pgf_on_every_stage_and_otherwise_is_the_ggf_demo():
 
 def test_frame_grouped_sampler_keeps_the_prompts_of_a_frame_together(synthetic_set):
     cfg = demo_config(synthetic_set.root, '/unused', 2, True, config=PGF_DEMO_CONFIG)
+    apply_data_root(cfg)  # as Talk2RadarRunner does: the demo config names the top-level one
     init_default_scope('mmdet3d')
     dataset = DATASETS.build(cfg.train_dataloader.dataset)
     sampler = FrameGroupedSampler(dataset, seed=0)
@@ -49,7 +50,7 @@ def test_the_config_trains_and_its_checkpoint_answers_counterfactual_pairs(synth
     cfg = demo_config(synthetic_set.root, str(tmp_path), 2, True, config=PGF_DEMO_CONFIG)
     short_run(cfg, synthetic_set.root, str(tmp_path), iters=2, batch_size=4)
     with single_thread():
-        runner = Runner.from_cfg(cfg)
+        runner = Talk2RadarRunner.from_cfg(cfg)
         runner.train()
     fusions = runner.model.text_fusion.fusions
     assert len(fusions) == 3 and all(isinstance(f, PlaceGatedFusion) for f in fusions)

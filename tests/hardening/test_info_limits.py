@@ -8,130 +8,25 @@ process, not pytest.
 import json
 import os
 import pickle
-import struct
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from t2r_plugin.datasets import safe_load
 from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io import safe_load
 from t2r_plugin.io.safe_load import info_file_bytes, load_info_file, safe_unpickle
+from tests import REPO
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def _text(s: str) -> bytes:
-    data = s.encode('utf-8')
-    return pickle.BINUNICODE + struct.pack('<I', len(data)) + data
-
-
-def _global(module: str, name: str) -> bytes:
-    return pickle.GLOBAL + f'{module}\n{name}\n'.encode()
-
-
-def _int(n: int) -> bytes:
-    return pickle.BININT + struct.pack('<i', n)
-
-
-def object_array_from_bytes(pointer: bytes = b'\x41' * 8) -> bytes:
-    """An info file whose one array is an object array built from raw bytes (a pointer).
-
-    Only globals the old allowlist admitted: ``numpy.dtype`` (BUILD with flags cleared) and
-    ``_reconstruct`` + BUILD (``ndarray.__setstate__`` takes the bytes as object pointers).
-    """
-    dtype = (
-        _global('numpy', 'dtype')
-        + _text('O8')
-        + pickle.NEWFALSE
-        + pickle.NEWTRUE
-        + pickle.TUPLE3
-        + pickle.REDUCE
-        + pickle.MARK
-        + pickle.BININT1
-        + b'\x03'
-        + _text('|')
-        + pickle.NONE * 3
-        + _int(-1)
-        + _int(-1)
-        + pickle.BININT1
-        + b'\x00'  # flags 0: numpy no longer treats the items as references
-        + pickle.TUPLE
-        + pickle.BUILD
-    )
-    array = (
-        _global('numpy._core.multiarray', '_reconstruct')
-        + _global('numpy', 'ndarray')
-        + pickle.BININT1
-        + b'\x00'
-        + pickle.TUPLE1
-        + pickle.SHORT_BINBYTES
-        + b'\x01b'
-        + pickle.TUPLE3
-        + pickle.REDUCE
-        + pickle.MARK
-        + pickle.BININT1
-        + b'\x01'
-        + pickle.BININT1
-        + b'\x01'
-        + pickle.TUPLE1
-        + dtype
-        + pickle.NEWFALSE
-        + pickle.SHORT_BINBYTES
-        + bytes([len(pointer)])
-        + pointer
-        + pickle.TUPLE
-        + pickle.BUILD
-    )
-    return (
-        pickle.PROTO
-        + b'\x03'
-        + pickle.EMPTY_DICT
-        + _text('data_list')
-        + pickle.EMPTY_LIST
-        + array
-        + pickle.APPEND
-        + pickle.SETITEM
-        + pickle.STOP
-    )
-
-
-def bytearray_of(n: int) -> bytes:
-    """A tiny file that asks for ``bytearray(n)`` (n zero bytes)."""
-    arg = pickle.encode_long(n)
-    return (
-        pickle.PROTO
-        + b'\x02'
-        + _global('builtins', 'bytearray')
-        + pickle.LONG1
-        + bytes([len(arg)])
-        + arg
-        + pickle.TUPLE1
-        + pickle.REDUCE
-        + pickle.STOP
-    )
-
-
-def fanned_references(levels: int, fan: int = 32) -> bytes:
-    """``a0 = 0; a(k+1) = (a(k),) * fan``: fan**levels referents in a few bytes per level."""
-    out = pickle.PROTO + b'\x02' + pickle.BININT1 + b'\x00' + pickle.BINPUT + b'\x00'
-    for k in range(levels):
-        memo = bytes([k])
-        out += pickle.MARK + (pickle.BINGET + memo) * fan + pickle.TUPLE
-        out += pickle.BINPUT + bytes([k + 1])
-    return out + pickle.STOP
-
-
-def nested_lists(depth: int) -> bytes:
-    return (
-        pickle.PROTO
-        + b'\x02'
-        + (pickle.EMPTY_LIST + pickle.MARK) * depth
-        + (pickle.APPENDS) * depth
-        + pickle.STOP
-    )
-
+from .forged_pickles import (
+    bytearray_of,
+    fanned_references,
+    global_op,
+    nested_lists,
+    object_array_from_bytes,
+    text_op,
+)
 
 READ = (
     'import sys; from t2r_plugin.io.safe_load import load_info_file\n'
@@ -143,7 +38,7 @@ READ = (
 
 
 def _run(code: str, *args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=REPO)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.run(
         [sys.executable, '-c', code, *args], capture_output=True, text=True, env=env, timeout=120
     )
@@ -180,8 +75,8 @@ def test_dtype_build_state_other_than_numpys_own_is_refused(state):
     data = (
         pickle.PROTO
         + b'\x02'
-        + _global('numpy', 'dtype')
-        + _text(spec)
+        + global_op('numpy', 'dtype')
+        + text_op(spec)
         + pickle.NEWFALSE
         + pickle.NEWTRUE
         + pickle.TUPLE3
@@ -202,7 +97,7 @@ def test_build_on_a_rebuilt_array_or_an_allowed_global_is_refused():
     on_global = (
         pickle.PROTO
         + b'\x02'
-        + _global('builtins', 'list')
+        + global_op('builtins', 'list')
         + pickle.EMPTY_DICT
         + pickle.BUILD
         + pickle.STOP

@@ -24,13 +24,13 @@ from typing import List
 import numpy as np
 import pytest
 
-from .probe_helpers import PROBE_OUTCOMES, metric_samples, verdict_of
-from .test_info_limits import (
+from .forged_pickles import (
     bytearray_of,
     fanned_references,
     nested_lists,
     object_array_from_bytes,
 )
+from .probe_helpers import PROBE_OUTCOMES, metric_samples, verdict_of
 from .test_probe import (
     CAR,
     Case,

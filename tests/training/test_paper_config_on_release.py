@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import re
 import shutil
 from pathlib import Path
 
@@ -135,7 +136,8 @@ def test_paper_config_trains_and_tests_on_the_converted_release(release_copy, ti
     )
     out = trained.stdout
     assert trained.returncode == 0, tail(out)
-    assert "model_name_or_path='" + str(tiny_albert) in out  # the config as the runner got it
+    # the config as the runner got it (pretty_text may wrap a long path onto the next line)
+    assert re.search(r"model_name_or_path=\s*'" + re.escape(str(tiny_albert)), out)
     assert 'Epoch(train)' in out and 'Epoch(val)' in out, tail(out)
     assert_tables(out)
     validations = logged_evaluations(work)

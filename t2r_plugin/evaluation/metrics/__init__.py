@@ -11,9 +11,16 @@ Importing this package registers the three metrics.
 """
 
 from .base import InfoFileMetric
-from .base_vod_metric import BaseVoDMetric
+from .base_vod_metric import SUBMISSION_MARKER, BaseVoDMetric
 from .talk2car_metric import Talk2CarMetric
 from .talk2radar_metric import Talk2RadarMetric
 from .vod_metric import VoDMetric
 
-__all__ = ['InfoFileMetric', 'BaseVoDMetric', 'Talk2RadarMetric', 'VoDMetric', 'Talk2CarMetric']
+__all__ = [
+    'InfoFileMetric',
+    'BaseVoDMetric',
+    'Talk2RadarMetric',
+    'VoDMetric',
+    'Talk2CarMetric',
+    'SUBMISSION_MARKER',
+]
