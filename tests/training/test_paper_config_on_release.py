@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from t2r_plugin.evaluation.metrics.base_vod_metric import SUBMISSION_MARKER
 from t2r_plugin.testing import text_model_options
 from tests import REPO
 from tests.training.train_setup import load_checkpoint, run_command, subprocess_env, tail
@@ -177,4 +178,7 @@ def test_paper_config_trains_and_tests_on_the_converted_release(release_copy, ti
     assert submitted.returncode == 0, tail(submitted.stdout)
     assert 'format_only, no metrics' in submitted.stdout
     files = sorted(p.name for p in submission.iterdir())
-    assert files == sorted(f'{info["frame_id"]}.txt' for info in splits['test'])
+    # one label file per test frame, and the marker that lets a later run replace the folder
+    assert files == sorted(
+        [SUBMISSION_MARKER] + [f'{info["frame_id"]}.txt' for info in splits['test']]
+    )
