@@ -111,3 +111,19 @@ def pytest_terminal_summary(terminalreporter):
     if report:
         with open(report, 'w') as f:
             json.dump(dict(tally, outcomes=PROBE_OUTCOMES), f, indent=2)
+
+
+# --------------------------------------------------------------------------------------------
+# fixtures
+
+
+@pytest.fixture(scope='module')
+def pristine(tmp_path_factory):
+    """A 6-frame synthetic set and its info files (never changed: each case copies them)."""
+    from t2r_plugin.datasets.synthetic import generate_dataset
+    from t2r_plugin.datasets.vod_converter import create_info_files
+
+    base = tmp_path_factory.mktemp('probe')
+    generate_dataset(str(base / 'data'), num_frames=6, seed=3)
+    create_info_files(str(base / 'data'), 'radar_5frames', str(base / 'infos'))
+    return base / 'data', base / 'infos'

@@ -30,8 +30,7 @@ from .forged_pickles import (
     nested_lists,
     object_array_from_bytes,
 )
-from .probe_helpers import PROBE_OUTCOMES, metric_samples, verdict_of
-from .test_probe import (
+from .probe_framework import (
     CAR,
     Case,
     Ctx,
@@ -39,8 +38,8 @@ from .test_probe import (
     classify,
     edited_infos,
     infer_args,
-    pristine,  # noqa: F401  (the fixture)
 )
+from .probe_helpers import PROBE_OUTCOMES, metric_samples, verdict_of
 
 REPO = Path(__file__).resolve().parents[2]
 CASES: List[Case] = []
@@ -797,7 +796,7 @@ def _(ctx):
 
 @case(OS, 'eval --json on a full disk', needle=r'out\.json: File too large')
 def _(ctx):
-    from .test_probe import label_folders
+    from .probe_framework import label_folders
 
     gt, pred = label_folders(ctx)
     ctx.protected = [gt, pred]
