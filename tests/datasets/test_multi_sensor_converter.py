@@ -94,7 +94,7 @@ def test_radar_points_fall_in_the_boxes_of_the_lidar_frame(converted):
             pipeline=pipeline,
         )
     )
-    from tests.datasets.test_multi_sensor_transforms import inside
+    from tests.datasets.box_geometry import inside
 
     right = wrong = 0
     for i in range(len(dataset)):

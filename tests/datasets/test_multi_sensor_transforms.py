@@ -23,6 +23,7 @@ from t2r_plugin.datasets.transforms.camera_fov import points_in_camera_fov
 from t2r_plugin.datasets.vod_converter import create_info_files
 from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import calib_to_matrices, read_calib
+from tests.datasets.box_geometry import inside
 
 RADAR = ['x', 'y', 'z', 'RCS', 'v_r', 'v_r_compensated', 'time']
 LIDAR = ['x', 'y', 'z', 'reflectance']
@@ -86,22 +87,6 @@ def pipeline(augment=(), loader=None, pack=True):
         keys = ['points', 'points_lidar', 'gt_bboxes_3d', 'gt_labels_3d']
         steps.append(dict(type='PackMultiSensorInputs', keys=keys, meta_keys=META))
     return steps
-
-
-def inside(points, boxes, margin=0.0):
-    """(N, M) bool: point n inside bottom-centred box m (shrunk by ``margin`` m)."""
-    xyz = np.asarray(points[:, :3], dtype=np.float64)
-    b = np.asarray(boxes, dtype=np.float64)
-    d = xyz[:, None, :] - b[None, :, :3]
-    c, s = np.cos(-b[:, 6]), np.sin(-b[:, 6])
-    lx = d[..., 0] * c - d[..., 1] * s
-    ly = d[..., 0] * s + d[..., 1] * c
-    return (
-        (np.abs(lx) <= b[:, 3] / 2 - margin)
-        & (np.abs(ly) <= b[:, 4] / 2 - margin)
-        & (d[..., 2] >= margin)
-        & (d[..., 2] <= b[:, 5] - margin)
-    )
 
 
 def membership(sample):
