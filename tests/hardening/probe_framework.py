@@ -17,7 +17,7 @@ from typing import Callable, Dict, List, Optional
 from t2r_plugin.errors import InvalidInputError
 from tests import REPO
 
-from .probe_helpers import metric_samples
+from .probe_helpers import PROBE_OUTCOMES, metric_samples, verdict_of
 
 SENSOR = 'radar_5frames'
 CAR = 'Car 0.00 0 -1.57 100.0 200.0 300.0 400.0 1.50 1.80 4.00 1.0 1.6 12.0 -1.57'
@@ -309,3 +309,20 @@ def infer_args(ctx: Ctx, *extra, checkpoint='full', points=None, prompt='the car
     ckpt = ctx.checkpoints.get(checkpoint, checkpoint)
     pts = points or (ctx.training / 'velodyne' / (ctx.split_ids('train')[0] + '.bin'))
     return ['infer', ctx.config, ckpt, '--points', pts, '--prompt', prompt, *extra]
+
+
+def judge(probe_case: Case, ctx: Ctx) -> None:
+    """Run one case, record its outcome for the summary, and assert the expected verdict."""
+    obs = probe_case.run(ctx)
+    klass, detail = classify(probe_case, obs, ctx)
+    expected = 'clear error' if probe_case.expect == 'error' else 'documented fallback'
+    PROBE_OUTCOMES.append(
+        dict(
+            surface=probe_case.surface,
+            case=probe_case.name,
+            outcome=klass,
+            verdict=verdict_of(klass, detail),
+            detail=detail[:300],
+        )
+    )
+    assert klass == expected, f'{probe_case.surface} / {probe_case.name}: {klass}: {detail}'

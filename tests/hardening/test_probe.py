@@ -44,16 +44,16 @@ from .probe_framework import (
     append_label,
     build_dataset,
     calib_line,
-    classify,
     edited_infos,
     hostile_infos,
     infer_args,
+    judge,
     label_folders,
     run_metric,
     unwritable,
     write_calib_text,
 )
-from .probe_helpers import PROBE_OUTCOMES, lidar_like_points, metric_samples, verdict_of
+from .probe_helpers import lidar_like_points, metric_samples
 
 CASES: List[Case] = []
 
@@ -1455,17 +1455,5 @@ def _(ctx):
 @pytest.mark.parametrize('probe_case', _params())
 def test_probe(probe_case: Case, pristine, tmp_path, checkpoints, demo_config):
     ctx = Ctx(tmp_path / 'case', *pristine, checkpoints, demo_config)
-    obs = probe_case.run(ctx)
-    klass, detail = classify(probe_case, obs, ctx)
-    expected = 'clear error' if probe_case.expect == 'error' else 'documented fallback'
-    PROBE_OUTCOMES.append(
-        dict(
-            surface=probe_case.surface,
-            case=probe_case.name,
-            outcome=klass,
-            verdict=verdict_of(klass, detail),
-            detail=detail[:300],
-        )
-    )
-    assert klass == expected, f'{probe_case.surface} / {probe_case.name}: {klass}: {detail}'
+    judge(probe_case, ctx)
     assert len(CASES) >= 150

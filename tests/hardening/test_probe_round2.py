@@ -35,11 +35,11 @@ from .probe_framework import (
     Case,
     Ctx,
     Observed,
-    classify,
     edited_infos,
     infer_args,
+    judge,
 )
-from .probe_helpers import PROBE_OUTCOMES, metric_samples, verdict_of
+from .probe_helpers import metric_samples
 
 REPO = Path(__file__).resolve().parents[2]
 CASES: List[Case] = []
@@ -818,17 +818,5 @@ def _params():
 def test_probe_round2(probe_case, pristine, tmp_path, checkpoints, demo_config, talk2car_set):  # noqa: F811
     ctx = Ctx(tmp_path / 'case', *pristine, checkpoints, demo_config)
     ctx.talk2car = talk2car_set
-    obs = probe_case.run(ctx)
-    klass, detail = classify(probe_case, obs, ctx)
-    expected = 'clear error' if probe_case.expect == 'error' else 'documented fallback'
-    PROBE_OUTCOMES.append(
-        dict(
-            surface=probe_case.surface,
-            case=probe_case.name,
-            outcome=klass,
-            verdict=verdict_of(klass, detail),
-            detail=detail[:300],
-        )
-    )
-    assert klass == expected, f'{probe_case.surface} / {probe_case.name}: {klass}: {detail}'
+    judge(probe_case, ctx)
     assert len(CASES) >= 50
