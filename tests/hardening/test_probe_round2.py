@@ -424,7 +424,7 @@ for signum in (signal.SIGTERM, signal.SIGINT):
         ctx.forbidden = [ctx.tmp / 'synth']
         return _interrupt(
             ctx,
-            ['synth', '--out', ctx.tmp / 'synth', '--frames', 4000],
+            ['synth', '--out', ctx.tmp / 'synth', '--frames', 40000],  # not done by the signal
             signum,
             _synth_started(ctx),
         )
