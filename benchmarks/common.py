@@ -123,13 +123,24 @@ def write_json(name: str, result: Dict[str, object], out_dir: Optional[Path] = N
 SENSOR = 'radar_5frames'
 
 
-def make_synthetic_set(root: str, frames: int, seed: int = 0, prompts_per_frame: int = 3) -> dict:
+def make_synthetic_set(
+    root: str,
+    frames: int,
+    seed: int = 0,
+    prompts_per_frame: int = 3,
+    prompt_sampling: str = 'random',
+) -> dict:
     """Write a synthetic Talk2Radar set under ``root`` and its info files (``t2r synth`` +
     ``t2r create-data``, as the tests do); returns the generator's summary."""
     from t2r_plugin.testing import write_synthetic_set
 
     return write_synthetic_set(
-        root, frames, seed=seed, sensor=SENSOR, prompts_per_frame=prompts_per_frame
+        root,
+        frames,
+        seed=seed,
+        sensor=SENSOR,
+        prompts_per_frame=prompts_per_frame,
+        prompt_sampling=prompt_sampling,
     ).summary
 
 

@@ -58,6 +58,7 @@ VARIANTS = {
     'ggf': ('ggf', None, False),
     'pgf': ('pgf', None, False),
     'pgf-grouped': ('pgf', None, True),
+    'ggf-php': ('php', None, False),
     'hdp': ('ggf', dict(type='HadamardFusion'), False),
     'mhca': ('ggf', dict(type='CrossAttentionFusion', num_heads=8), False),
     'text-blind': ('ggf', 'text-blind', False),
@@ -68,8 +69,8 @@ METRIC_PREFIX = 'Talk2Radar/'
 
 def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: int, val_samples):
     """The demo config of a variant, trained for ``iters`` iterations."""
-    from t2r_plugin.config_files import DEMO_CONFIG
-    from t2r_plugin.demo import PGF_DEMO_CONFIG, demo_config
+    from t2r_plugin.config_files import DEMO_CONFIG, PGF_DEMO_CONFIG, PHP_DEMO_CONFIG
+    from t2r_plugin.demo import demo_config
 
     base, stage, grouped = VARIANTS[name]
     cfg = demo_config(
@@ -79,7 +80,7 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         with_text=stage != 'text-blind',
         seed=seed,
         val_samples=val_samples,
-        config=PGF_DEMO_CONFIG if base == 'pgf' else DEMO_CONFIG,
+        config={'ggf': DEMO_CONFIG, 'pgf': PGF_DEMO_CONFIG, 'php': PHP_DEMO_CONFIG}[base],
     )
     if isinstance(stage, dict):
         cfg.model.fusion.stage = dict(stage)
@@ -146,7 +147,19 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     parser.add_argument('--frames', type=int, default=600, help='synthetic frames (60 %% train)')
     parser.add_argument('--iters', type=int, default=400, help='training iterations, batch 4')
     parser.add_argument(
-        '--variants', nargs='+', default=['ggf', 'pgf'], choices=list(VARIANTS), help='models'
+        '--variants',
+        nargs='+',
+        default=['ggf', 'ggf-php'],
+        choices=list(VARIANTS),
+        help='models',
+    )
+    parser.add_argument(
+        '--prompt-sampling',
+        choices=('random', 'contrastive'),
+        default='contrastive',
+        help="the synthetic set's prompts (t2r synth --prompt-sampling): contrastive (every "
+        'constraint excludes an object of the class, counterfactuals in the same frame) or '
+        'random (most prompts answered by the class alone)',
     )
     parser.add_argument(
         '--val-frames',
@@ -189,7 +202,9 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         work = osp.abspath(args.work_dir)
     data_root = osp.join(work, 'data')
     t0 = time.time()
-    summary = make_synthetic_set(data_root, args.frames, seed=args.seed)
+    summary = make_synthetic_set(
+        data_root, args.frames, seed=args.seed, prompt_sampling=args.prompt_sampling
+    )
     data_seconds = time.time() - t0
     print(
         f'[prompt-following] {args.frames} frames ({summary["splits"]}), '
@@ -220,7 +235,13 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         }
         trained[name] = (cfg, ckpt)
         res = evaluate_prompt_following(
-            cfg, ckpt, data_root, args.seed, SENSOR, max_frames=args.val_frames
+            cfg,
+            ckpt,
+            data_root,
+            args.seed,
+            SENSOR,
+            max_frames=args.val_frames,
+            prompt_sampling=args.prompt_sampling,
         )
         following[name] = res
         seconds[name] = time.time() - t0
@@ -279,6 +300,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
             iters=args.iters,
             batch=4,
             seed=args.seed,
+            prompt_sampling=args.prompt_sampling,
             val_frames=args.val_frames,
             val_samples=args.val_samples,
             variants=args.variants,

@@ -21,6 +21,11 @@ PGF_DEMO_CONFIG = (
     'demo/t-radarnet_pillar032_second_dfpn_pgf_minilm_1xb4-cosine-400iter_talk2radar-radar5.py'
 )
 
+#: GGF plus the Prompt Heatmap Prior on the head: ``t2r demo --fusion ggf-php``.
+PHP_DEMO_CONFIG = (
+    'demo/t-radarnet_pillar032_second_dfpn_ggf-php_minilm_1xb4-cosine-400iter_talk2radar-radar5.py'
+)
+
 
 def config_file(rel: str) -> Path:
     """A shipped config by its path inside ``configs/``, e.g. `DEMO_CONFIG`.

@@ -65,6 +65,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         'folder and no prompts.jsonl (the same scenes as with prompts for the same seed)',
     )
     p.add_argument(
+        '--prompt-sampling',
+        choices=('random', 'contrastive'),
+        default='random',
+        help='random: queries built around random objects (most can be answered by the class '
+        'alone); contrastive: queries whose every constraint excludes an object of the class, '
+        'each with its counterfactuals (left/right, approaching/moving away, ...) in the same '
+        'frame, then random ones',
+    )
+    p.add_argument(
         '--overwrite',
         action='store_true',
         help='replace an existing dataset at OUT as a whole (written beside it, then swapped '
@@ -93,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
             sensors=args.sensors,
             root_imagesets=args.root_imagesets,
             prompts=not args.no_prompts,
+            prompt_sampling=args.prompt_sampling,
         )
     summary = replace_prefix(summary, tmp, out)
     print(json.dumps(summary, indent=2))

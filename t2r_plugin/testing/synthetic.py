@@ -123,6 +123,7 @@ def write_synthetic_set(
     root_imagesets: bool = False,
     write_infos: bool = True,
     prompts: bool = True,
+    prompt_sampling: str = 'random',
 ) -> SyntheticSet:
     """Write a synthetic Talk2Radar dataset in the release layout and its info files.
 
@@ -143,6 +144,7 @@ def write_synthetic_set(
         prompts: False: the VoD layout without prompts and its ``vod_infos_<split>.pkl``
             (``t2r synth --no-prompts``, ``t2r create-data --no-prompts``); the same seed gives
             the same scenes as with prompts.
+        prompt_sampling: ``'random'`` or ``'contrastive'`` (``t2r synth --prompt-sampling``).
 
     Returns:
         The :class:`SyntheticSet`.
@@ -159,6 +161,7 @@ def write_synthetic_set(
         sensors=names,
         root_imagesets=root_imagesets,
         prompts=prompts,
+        prompt_sampling=prompt_sampling,
     )
     infos, release = _write_infos(root, sensor, release_infos, write_infos, prompts)
     return SyntheticSet(

@@ -506,3 +506,69 @@ def parse_query(text: str) -> GroundingQuery:
 def referents_of(query: GroundingQuery, objects: Sequence[ObjectKinematics]) -> List[int]:
     """Indices of the objects that satisfy ``query``."""
     return [i for i, obj in enumerate(objects) if query.matches(obj)]
+
+
+#: The opposite of each side / motion value, for counterfactual prompts.
+_OPPOSITE = {
+    'left': 'right',
+    'right': 'left',
+    'approaching': 'moving_away',
+    'moving_away': 'approaching',
+    'crossing': 'stationary',
+    'stationary': 'crossing',
+}
+
+
+def counterfactuals(query: GroundingQuery) -> List[GroundingQuery]:
+    """The queries that differ from ``query`` in one attribute, set to its opposite.
+
+    Side left <-> right, motion approaching <-> moving away and crossing <-> stationary,
+    depth "closer than b" <-> "farther than b", speed "slower than v" <-> "faster than v"
+    (a "between" depth and an "about" speed have no single opposite and give none).
+
+    Args:
+        query: A query.
+
+    Returns:
+        One query per attribute that has an opposite, in the order side, motion, depth, speed.
+    """
+    out = []
+    if query.side in _OPPOSITE:
+        out.append(replace(query, side=_OPPOSITE[query.side]))
+    if query.motion in _OPPOSITE:
+        out.append(replace(query, motion=_OPPOSITE[query.motion]))
+    depth = query.depth
+    if depth is not None and depth.kind == 'closer' and math.isfinite(depth.b):
+        out.append(replace(query, depth=DepthSpec('farther', depth.b, math.inf)))
+    elif depth is not None and depth.kind == 'farther':
+        out.append(replace(query, depth=DepthSpec('closer', 0.0, depth.a)))
+    speed = query.speed
+    if speed is not None and speed.kind in ('slower', 'faster'):
+        kind = 'faster' if speed.kind == 'slower' else 'slower'
+        out.append(replace(query, speed=replace(speed, kind=kind)))
+    return out
+
+
+def constraints_all_matter(query: GroundingQuery, objects: Sequence[ObjectKinematics]) -> bool:
+    """Whether every attribute the query sets excludes an object the rest of it would take.
+
+    A query whose referents are exactly the class's objects, or that stays the same without
+    one of its constraints, can be answered without reading that constraint; the
+    ``contrastive`` sampling of the generator keeps only queries where each one is needed.
+
+    Args:
+        query: A query with at least one constraint.
+        objects: The scene's objects.
+
+    Returns:
+        False for a query without constraints or with a constraint that changes nothing.
+    """
+    if query.num_constraints == 0:
+        return False
+    referents = referents_of(query, objects)
+    for name in ('side', 'depth', 'speed', 'motion'):
+        if getattr(query, name) is None:
+            continue
+        if referents_of(replace(query, **{name: None}), objects) == referents:
+            return False
+    return True

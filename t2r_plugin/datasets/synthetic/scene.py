@@ -23,7 +23,15 @@ from t2r_plugin.io.geometry import clip_image_boxes, image_box_extent, observati
 from t2r_plugin.io.kitti import KittiObject, calib_to_matrices
 from t2r_plugin.io.vod_release import SENSOR_NUM_SCANS, VOD_IMAGE_SHAPE
 
-from .grammar import GroundingQuery, ObjectKinematics, referents_of, render_query, sample_query
+from .grammar import (
+    GroundingQuery,
+    ObjectKinematics,
+    constraints_all_matter,
+    counterfactuals,
+    referents_of,
+    render_query,
+    sample_query,
+)
 
 #: VoD-like camera intrinsics (px): fx, fy, cx, cy of the rectified left camera.
 CAMERA_INTRINSICS = (1495.468642, 1495.468642, 961.272442, 624.89592)
@@ -533,27 +541,58 @@ def _inside_any(points: np.ndarray, objects: List[SyntheticObject], pad: float) 
 # prompts
 
 
+#: How the generator chooses a frame's prompts (see :func:`synthesize_frame`).
+PROMPT_SAMPLINGS = ('random', 'contrastive')
+
+
 def _frame_prompts(
-    rng: np.random.Generator, objects: List[SyntheticObject], num_prompts: int, max_tries: int = 80
+    rng: np.random.Generator,
+    objects: List[SyntheticObject],
+    num_prompts: int,
+    max_tries: int = 80,
+    sampling: str = 'random',
 ) -> List[SyntheticPrompt]:
     kin = [o.kinematics for o in objects]
     prompts: List[SyntheticPrompt] = []
     seen = set()
+
+    def add(query: GroundingQuery) -> bool:
+        if not all(query.is_clear(o) for o in kin):
+            return False
+        referents = referents_of(query, kin)
+        key = tuple(referents)
+        if not referents or key in seen:
+            return False
+        seen.add(key)
+        num_in_class = sum(o.category == query.category for o in kin)
+        text = render_query(query, len(referents), rng, num_in_class=num_in_class)
+        prompts.append(SyntheticPrompt(text, query, referents, query.tags()))
+        return True
+
+    if sampling == 'contrastive':
+        # Queries whose every constraint excludes an object of the class, each followed by its
+        # counterfactuals (one attribute set to its opposite) where those refer to something:
+        # the model sees, in one frame, the same class asked on the left and on the right.
+        for _ in range(max_tries):
+            if len(prompts) >= num_prompts or not kin:
+                break
+            anchor = kin[rng.integers(len(kin))]
+            query = sample_query(rng, anchor)
+            if not query.matches(anchor) or not constraints_all_matter(query, kin):
+                continue
+            if not add(query):
+                continue
+            for partner in counterfactuals(query):
+                if len(prompts) < num_prompts:
+                    add(partner)
     for _ in range(max_tries):
         if len(prompts) >= num_prompts or not kin:
             break
         anchor = kin[rng.integers(len(kin))]
         query = sample_query(rng, anchor)
-        if not query.matches(anchor) or not all(query.is_clear(o) for o in kin):
+        if not query.matches(anchor):
             continue
-        referents = referents_of(query, kin)
-        key = tuple(referents)
-        if key in seen:
-            continue
-        seen.add(key)
-        num_in_class = sum(o.category == query.category for o in kin)
-        text = render_query(query, len(referents), rng, num_in_class=num_in_class)
-        prompts.append(SyntheticPrompt(text, query, referents, query.tags()))
+        add(query)
     if not prompts and kin:
         # A class-only query has no boundary, so every scene with an agent gets a prompt.
         query = GroundingQuery(kin[0].category)
@@ -640,7 +679,11 @@ def _lidar_points(
 
 
 def synthesize_frame(
-    frame_index: int, seed: int = 0, sensor: str = 'radar_5frames', prompts_per_frame: int = 3
+    frame_index: int,
+    seed: int = 0,
+    sensor: str = 'radar_5frames',
+    prompts_per_frame: int = 3,
+    prompt_sampling: str = 'random',
 ) -> SyntheticFrame:
     """Build one synthetic frame (deterministic for ``(seed, frame_index)``).
 
@@ -652,10 +695,20 @@ def synthesize_frame(
             prompts are the same for every sensor.
         prompts_per_frame: Prompts to write (fewer when the scene has fewer distinct
             referent sets).
+        prompt_sampling: ``'random'``: queries built around random objects (most of them
+            can be answered by the class alone); ``'contrastive'``: first queries whose every
+            constraint excludes an object of the class, each followed by its counterfactuals
+            (:func:`~t2r_plugin.datasets.synthetic.grammar.counterfactuals`) where they refer
+            to something, then random ones up to ``prompts_per_frame``. The scene's objects
+            are the same in both modes; its points are not (the modes draw differently).
 
     Returns:
         The :class:`SyntheticFrame`.
     """
+    if prompt_sampling not in PROMPT_SAMPLINGS:
+        raise InvalidInputError(
+            f'prompt_sampling must be one of {PROMPT_SAMPLINGS}, got {prompt_sampling!r}'
+        )
     if sensor not in SENSOR_NUM_SCANS and sensor != 'lidar':
         raise InvalidInputError(
             f'unknown synthetic sensor {sensor!r}; expected one of '
@@ -666,7 +719,7 @@ def synthesize_frame(
     calib = vod_like_calibration(rng)
     ego_speed = 0.0 if rng.random() < 0.3 else float(rng.uniform(2.0, 10.0))
     objects = _layout(rng, int(rng.integers(3, 9)), LAYOUT_SCANS)
-    prompts = _frame_prompts(rng, objects, prompts_per_frame)
+    prompts = _frame_prompts(rng, objects, prompts_per_frame, sampling=prompt_sampling)
     labels = kitti_labels(objects, calib_to_matrices(calib)['lidar2cam'], calib['P2'])
     if sensor == 'lidar':
         points, owner = _lidar_points(np.random.default_rng([seed, frame_index, 1]), objects)

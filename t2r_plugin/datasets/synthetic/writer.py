@@ -30,7 +30,7 @@ from t2r_plugin.io.vod_release import (
 from t2r_plugin.progress import track
 
 from .grammar import CATEGORIES
-from .scene import synthesize_frame
+from .scene import PROMPT_SAMPLINGS, synthesize_frame
 
 SPLIT_FRACTIONS = (('train', 0.60), ('val', 0.15), ('test', 0.25))
 #: The sensor folders the generator can write (the release's five names).
@@ -98,6 +98,7 @@ def generate_dataset(
     sensors: Optional[Sequence[str]] = None,
     root_imagesets: bool = False,
     prompts: bool = True,
+    prompt_sampling: str = 'random',
 ) -> dict:
     """Write a synthetic Talk2Radar dataset in the release layout (package docstring).
 
@@ -115,6 +116,8 @@ def generate_dataset(
         prompts: False: the View-of-Delft layout without prompts (no ``prompt/`` folder, no
             ``prompts.jsonl``), ``label_2`` holding every object of the frame; the same seed
             gives the same scenes (points, calibration, objects) as with prompts.
+        prompt_sampling: ``'random'`` or ``'contrastive'`` (prompts whose constraints all
+            matter, with their counterfactuals; see :func:`synthesize_frame`).
 
     Returns:
         JSON-serialisable summary: paths, counts per split / class / tag, mean returns per
@@ -124,6 +127,10 @@ def generate_dataset(
         raise InvalidInputError(f'num_frames must be >= 1, got {num_frames}')
     if prompts_per_frame < 1:
         raise InvalidInputError(f'prompts_per_frame must be >= 1, got {prompts_per_frame}')
+    if prompt_sampling not in PROMPT_SAMPLINGS:
+        raise InvalidInputError(
+            f'prompt_sampling must be one of {PROMPT_SAMPLINGS}, got {prompt_sampling!r}'
+        )
     sensors = list(sensors) if sensors is not None else [sensor]
     unknown = [s for s in sensors if s not in SENSOR_FOLDERS]
     if unknown or not sensors or len(set(sensors)) != len(sensors):
@@ -134,7 +141,14 @@ def generate_dataset(
         raise InvalidInputError(f'{out_dir}: output folder is an existing file')
     try:
         return _generate(
-            out_dir, num_frames, seed, prompts_per_frame, sensors, root_imagesets, prompts
+            out_dir,
+            num_frames,
+            seed,
+            prompts_per_frame,
+            sensors,
+            root_imagesets,
+            prompts,
+            prompt_sampling,
         )
     except OSError as err:
         raise InvalidInputError(describe_os_error(err, out_dir)) from None
@@ -148,6 +162,7 @@ def _generate(
     sensors: List[str],
     root_imagesets: bool,
     prompts: bool = True,
+    prompt_sampling: str = 'random',
 ) -> dict:
     start = time.perf_counter()
     frame_ids = [f'{i:05d}' for i in range(num_frames)]
@@ -176,7 +191,7 @@ def _generate(
         for index, fid in enumerate(track(frame_ids, desc='synth')):  # stderr, terminals only
             part = part_of[fid]
             for k, name in enumerate(sensors):
-                frame = synthesize_frame(index, seed, name, prompts_per_frame)
+                frame = synthesize_frame(index, seed, name, prompts_per_frame, prompt_sampling)
                 folders = dirs[name, part]
                 write_points(osp.join(folders['velodyne'], fid + '.bin'), frame.points)
                 write_calib(osp.join(folders['calib'], fid + '.txt'), **frame.calib)
@@ -238,6 +253,7 @@ def _generate(
         seed=seed,
         frames=num_frames,
         prompts=num_prompts,
+        prompt_sampling=prompt_sampling,
         manifest=osp.join(osp.abspath(out_dir), 'prompts.jsonl') if prompts else None,
         splits={k: len(v) for k, v in splits.items()},
         objects_per_class=objects_per_class,

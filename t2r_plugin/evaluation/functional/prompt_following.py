@@ -408,6 +408,7 @@ def evaluate_prompt_following(
     split: str = 'val',
     device: str = 'cpu',
     prompts_per_frame: int = 3,
+    prompt_sampling: str = 'random',
 ) -> Dict[str, object]:
     """Run a trained model on the counterfactual prompts of a synthetic set's frames.
 
@@ -424,6 +425,7 @@ def evaluate_prompt_following(
         split: ``'val'`` (or ``'train'``).
         device: Torch device.
         prompts_per_frame: The set's ``--prompts-per-frame`` (to rebuild its frames).
+        prompt_sampling: The set's ``--prompt-sampling`` (the same).
 
     Returns:
         ``dict(summary=summarize(...), frames=, prompts=, seconds_per_prompt=)``.
@@ -450,7 +452,11 @@ def evaluate_prompt_following(
     for fid in frame_ids:
         index = int(fid)
         frame = synthesize_frame(
-            index, seed=seed, sensor=sensor, prompts_per_frame=prompts_per_frame
+            index,
+            seed=seed,
+            sensor=sensor,
+            prompts_per_frame=prompts_per_frame,
+            prompt_sampling=prompt_sampling,
         )
         prompt_file = osp.join(data_root, sensor, 'training', 'prompt', f'{fid}.txt')
         if osp.isfile(prompt_file):
@@ -459,7 +465,7 @@ def evaluate_prompt_following(
             if frame.prompts and written != frame.prompts[0].text.strip():
                 raise ValueError(
                     f'{prompt_file}: the frame rebuilt with seed {seed} has another prompt; '
-                    f'pass the seed the set was written with'
+                    f'pass the seed and prompt sampling the set was written with'
                 )
         objects = [o.kinematics for o in frame.objects]
         objects_of[index] = objects

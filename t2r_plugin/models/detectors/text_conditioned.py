@@ -63,6 +63,8 @@ from ..text_encoders import TextFeatures
 
 #: Attribute names of the point backbone, in the order they are looked for.
 BACKBONE_ATTRS = ('backbone', 'pts_backbone')
+#: Detector attributes that hold the dense head, in the order they are looked up.
+HEAD_ATTRS = ('pts_bbox_head', 'bbox_head')
 #: Where the text fusion applies: the backbone's outputs (its stages) or its input BEV map.
 FUSE_AT = ('backbone_outputs', 'backbone_input')
 
@@ -95,6 +97,10 @@ class TextConditionedMixin:
         prompt_key: Metainfo key of the prompt in each data sample.
         fuse_at: ``'backbone_outputs'`` (the backbone's stages, before the neck) or
             ``'backbone_input'`` (the BEV map the backbone receives as its first argument).
+        heatmap_prior: Optional config of a prompt-predicted bias added to the heatmap logits
+            of a CenterPoint-style head (e.g. ``PromptHeatmapPrior``); ``in_channels``,
+            ``num_classes`` and ``text_channels`` default to the head's input channels, its
+            classes over all tasks and the encoder's width.
         **kwargs: The stock detector's arguments.
     """
 
@@ -105,6 +111,7 @@ class TextConditionedMixin:
         fusion: dict,
         prompt_key: str = 'prompt',
         fuse_at: str = 'backbone_outputs',
+        heatmap_prior: Optional[dict] = None,
         **kwargs,
     ) -> None:
         if fuse_at not in FUSE_AT:
@@ -133,6 +140,9 @@ class TextConditionedMixin:
             backbone.register_forward_hook(self._fuse_backbone_outputs)
         else:
             backbone.register_forward_pre_hook(self._fuse_backbone_input)
+        self.heatmap_prior = None
+        if heatmap_prior is not None:
+            self._build_heatmap_prior(dict(heatmap_prior))
 
     def _find_backbone_attr(self) -> str:
         """Name of the point-backbone attribute (the first of `BACKBONE_ATTRS` present)."""
@@ -142,6 +152,59 @@ class TextConditionedMixin:
         raise TypeError(
             f'{type(self).__name__}: text conditioning needs a point backbone '
             f'(one of the attributes {BACKBONE_ATTRS}); the detector has none'
+        )
+
+    def _build_heatmap_prior(self, cfg: dict) -> None:
+        """Build ``heatmap_prior`` and hook it onto the head's outputs."""
+        name = type(self).__name__
+        head = next(
+            (getattr(self, a) for a in HEAD_ATTRS if isinstance(getattr(self, a, None), nn.Module)),
+            None,
+        )
+        task_classes = getattr(head, 'num_classes', None)
+        if head is None or not isinstance(task_classes, (list, tuple)):
+            raise TypeError(
+                f'{name}: heatmap_prior needs a CenterPoint-style head (one of the attributes '
+                f'{HEAD_ATTRS} with per-task heatmaps); this detector has '
+                f'{type(head).__name__ if head is not None else "no head"}'
+            )
+        self._prior_task_classes = [int(n) for n in task_classes]
+        cfg.setdefault('in_channels', getattr(head, 'in_channels', None))
+        cfg.setdefault('num_classes', sum(self._prior_task_classes))
+        cfg.setdefault('text_channels', self.text_encoder.out_channels)
+        if cfg['num_classes'] != sum(self._prior_task_classes):
+            raise ValueError(
+                f'{name}: heatmap_prior.num_classes={cfg["num_classes"]} but the head has '
+                f'{sum(self._prior_task_classes)} heatmap channels over its tasks'
+            )
+        self.heatmap_prior = MODELS.build(cfg)
+        head.register_forward_hook(self._add_heatmap_prior)
+
+    def _add_heatmap_prior(self, module: nn.Module, args: tuple, output):
+        """Forward hook of the head: every task's heatmap plus the prompt's prior.
+
+        Args:
+            module: The head.
+            args: Its inputs; the first is the list of feature levels ``(K, C, H, W)``.
+            output: mmdet3d's ``CenterHead`` outputs, indexed ``[task][level]``, each a dict
+                holding ``'heatmap'`` ``(K, N_task, H, W)``.
+
+        Returns:
+            The outputs with the heatmaps replaced (new dicts; the other entries as they were).
+        """
+        ctx = self._text_context
+        if ctx is None:
+            raise RuntimeError(
+                f'{type(self).__name__}: the head ran without prompts (heatmap_prior needs '
+                f'them); wrap the call in `with model.text_conditioning(data_samples):`'
+            )
+        feats = args[0] if isinstance(args[0], (list, tuple)) else [args[0]]
+        biases = [
+            self.heatmap_prior(f, ctx.text).split(self._prior_task_classes, dim=1) for f in feats
+        ]
+        return type(output)(
+            [dict(d, heatmap=d['heatmap'] + biases[lvl][task]) for lvl, d in enumerate(levels)]
+            for task, levels in enumerate(output)
         )
 
     # ------------------------------------------------------------------ prompts → features
@@ -367,6 +430,7 @@ def build_text_conditioned_detector(
     fusion: dict,
     prompt_key: str = 'prompt',
     fuse_at: str = 'backbone_outputs',
+    heatmap_prior: Optional[dict] = None,
     **detector_cfg,
 ) -> nn.Module:
     """Build a text-conditioned version of a registered mmdet3d detector.
@@ -377,6 +441,8 @@ def build_text_conditioned_detector(
         fusion: Backbone-output fusion config (see `TextConditionedMixin`).
         prompt_key: Metainfo key of the prompt.
         fuse_at: ``'backbone_outputs'`` or ``'backbone_input'`` (see `TextConditionedMixin`).
+        heatmap_prior: Optional prompt prior on the head's heatmaps (see
+            `TextConditionedMixin`).
         **detector_cfg: Everything the stock detector takes (its config minus ``type``).
 
     Returns:
@@ -394,5 +460,6 @@ def build_text_conditioned_detector(
         fusion=fusion,
         prompt_key=prompt_key,
         fuse_at=fuse_at,
+        heatmap_prior=heatmap_prior,
         **detector_cfg,
     )

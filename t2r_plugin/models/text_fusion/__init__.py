@@ -8,17 +8,22 @@
   :class:`CrossAttentionFusion` (MHCA);
 * ``place.py``: :class:`PlaceGatedFusion` (PGF): GGF's graph features gated per BEV cell by
   prompt-predicted place (cell position) and content priors, so "left", "25 to 40 m" and
-  "approaching" can act where they mean something.
+  "approaching" can act where they mean something;
+* ``heatmap_prior.py``: :class:`PromptHeatmapPrior` (PHP): a prompt-predicted bias on the
+  CenterPoint heatmap logits, linear in the cells' positions and features, attached to a
+  detector by ``heatmap_prior=dict(...)`` of ``TextConditioned3DDetector``.
 
-Importing this package registers the five modules in mmdet3d's ``MODELS``.
+Importing this package registers the six modules in mmdet3d's ``MODELS``.
 """
 
+from ..layers.bev_position import bev_position_encoding
 from .base import BaseFusion, pool_text
 from .cross_attention import CrossAttentionFusion
 from .ggf import GatedGraphFusion, MultiStageFusion
 from .graph import max_relative_aggregate
 from .hadamard import HadamardFusion
-from .place import PlaceGatedFusion, bev_position_encoding
+from .heatmap_prior import PromptHeatmapPrior
+from .place import PlaceGatedFusion
 
 __all__ = [
     'max_relative_aggregate',
@@ -27,6 +32,7 @@ __all__ = [
     'HadamardFusion',
     'CrossAttentionFusion',
     'PlaceGatedFusion',
+    'PromptHeatmapPrior',
     'bev_position_encoding',
     'BaseFusion',
     'pool_text',

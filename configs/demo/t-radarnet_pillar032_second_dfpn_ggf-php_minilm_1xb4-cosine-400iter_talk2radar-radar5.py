@@ -1,0 +1,18 @@
+# The demo-size T-RadarNet with the paper's GGF plus a Prompt Heatmap Prior (PHP,
+# t2r_plugin/models/text_fusion/heatmap_prior.py): a prompt-predicted bias on the CenterPoint
+# heatmap logits, linear in every BEV cell's position (x, y, range, azimuth, soft steps) and in
+# a projection of its features, so "on the left", "closer than 15 m" and "approaching" raise
+# the heatmap where they hold and lower it elsewhere; GGF's one gate vector per prompt cannot
+# (issue 26, benchmarks/prompt_following.py). GGF is kept as the paper has it.
+_base_ = ['./t-radarnet_pillar032_second_dfpn_ggf_minilm_1xb4-cosine-400iter_talk2radar-radar5.py']
+
+model = dict(
+    heatmap_prior=dict(
+        type='PromptHeatmapPrior',
+        point_cloud_range=_base_.point_cloud_range,
+        token_channels=64,
+        content_channels=16,
+        x_step=2.5,
+        y_step=1.5,
+    )
+)

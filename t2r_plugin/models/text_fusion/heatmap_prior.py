@@ -1,0 +1,175 @@
+"""Prompt Heatmap Prior (PHP): a prompt-predicted bias on the CenterPoint heatmap logits.
+
+The CenterPoint head decides *where* an object is by its class heatmaps, and every layer before
+them is translation-equivariant: nothing in GGF (one gate vector per prompt, eq. 6) can make
+"on the left", "25 to 40 m away" or "approaching" raise the heatmap in one place and lower it
+in another. PHP adds, per prompt, class and BEV cell, a logit bias that is linear in two sets
+of per-cell features, with coefficients read from the prompt's tokens::
+
+    p          = max_l MLP(token_l)                                   (B, T)   valid tokens
+    bias[c]    = A_c(p) · φ(x, y) + D_c(p) · ψ(F) + b_c(p)             (B, N, H, W)
+    heatmap[c] = heatmap[c] + bias[c]
+
+* ``φ`` (fixed, :func:`~t2r_plugin.models.layers.bev_position.bev_position_encoding`): x, y,
+  range, azimuth and soft steps along x and y, whose differences make side and depth bands;
+* ``ψ`` (learned, a 1x1 conv of the head's input): what the features hold of the radar's
+  compensated radial velocity and the scans' trails ("approaching", "faster than 5 m/s").
+
+The prompt vector is a max over a token MLP, not a sentence embedding: MiniLM's pooled vectors
+of "the cars on the left" and "... on the right" have cosine 0.974 (FACTS §7), while the tokens
+"left" and "right" differ. The bias is *added* to the logits, so its gradient reaches ``A``,
+``D`` and ``b`` from the first step (all zero at the start: the detector starts as its text
+fusion alone). It is attached to a detector's head by ``heatmap_prior=dict(...)`` of
+``TextConditioned3DDetector``.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import torch
+from mmcv.cnn import ConvModule
+from mmdet3d.registry import MODELS
+from mmengine.model import BaseModule
+from torch import Tensor, nn
+
+from ..layers.bev_position import bev_position_encoding, num_position_channels
+from ..text_encoders import TextFeatures
+
+__all__ = ['PromptHeatmapPrior']
+
+
+@MODELS.register_module()
+class PromptHeatmapPrior(BaseModule):
+    """A prompt-predicted logit bias over classes and BEV cells.
+
+    Args:
+        in_channels (int): Channels ``C`` of the head's input feature map.
+        text_channels (int): Token width ``C_t`` of the text encoder.
+        num_classes (int): Heatmap channels ``N`` (all tasks of the head, in order).
+        point_cloud_range (Sequence[float]): ``[x0, y0, z0, x1, y1, z1]`` (m) the head's map
+            covers.
+        token_channels (int): Width ``T`` of the token MLP (the prompt vector).
+        content_channels (int): Width ``P`` of the feature projection ``ψ``.
+        x_step (float): Spacing of the position encoding's soft steps along x (m).
+        y_step (float): The same along y (m).
+        norm_cfg (dict): Norm after ``ψ``'s conv.
+        act_cfg (dict): Activation after it.
+        init_cfg (dict, optional): mmengine init config.
+
+    Raises:
+        ValueError: A range that is not 6 numbers with x1 > x0 and y1 > y0, or a
+            non-positive size or step.
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        text_channels: int,
+        num_classes: int,
+        point_cloud_range: Sequence[float],
+        token_channels: int = 64,
+        content_channels: int = 16,
+        x_step: float = 2.5,
+        y_step: float = 1.5,
+        norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
+        act_cfg: dict = dict(type='ReLU'),
+        init_cfg: Optional[dict] = None,
+    ) -> None:
+        super().__init__(init_cfg)
+        pcr = [float(v) for v in point_cloud_range]
+        if len(pcr) != 6 or pcr[3] <= pcr[0] or pcr[4] <= pcr[1]:
+            raise ValueError(
+                f'PromptHeatmapPrior: point_cloud_range must be [x0, y0, z0, x1, y1, z1] with '
+                f'x1 > x0 and y1 > y0, got {list(point_cloud_range)}'
+            )
+        sizes = (in_channels, text_channels, num_classes, token_channels, content_channels)
+        if min(sizes) <= 0 or min(x_step, y_step) <= 0:
+            raise ValueError(
+                'PromptHeatmapPrior: in_channels, text_channels, num_classes, token_channels, '
+                f'content_channels, x_step and y_step must be positive, got {sizes} and '
+                f'steps {(x_step, y_step)}'
+            )
+        self.in_channels = in_channels
+        self.text_channels = text_channels
+        self.num_classes = num_classes
+        self.point_cloud_range = pcr
+        self.content_channels = content_channels
+        self.x_step = x_step
+        self.y_step = y_step
+        self.num_position = num_position_channels(pcr, x_step, y_step)
+        self.token_mlp = nn.Sequential(
+            nn.Linear(text_channels, token_channels),
+            nn.ReLU(inplace=True),
+            nn.Linear(token_channels, token_channels),
+        )
+        self.w_place = nn.Linear(token_channels, num_classes * self.num_position)
+        self.w_content = nn.Linear(token_channels, num_classes * content_channels)
+        self.w_bias = nn.Linear(token_channels, num_classes)
+        self.content = ConvModule(
+            in_channels,
+            content_channels,
+            1,
+            conv_cfg=dict(type='Conv2d'),
+            norm_cfg=norm_cfg,
+            act_cfg=act_cfg,
+        )
+        self._position_cache: dict = {}
+
+    def init_weights(self) -> None:
+        """The init of mmengine, then the three coefficient maps at zero: no bias at the start."""
+        super().init_weights()
+        for layer in (self.w_place, self.w_content, self.w_bias):
+            nn.init.zeros_(layer.weight)
+            nn.init.zeros_(layer.bias)
+
+    def position_encoding(self, height: int, width: int, device: torch.device) -> Tensor:
+        """``φ`` ``(K, H, W)`` of this module's range, cached per grid and device."""
+        key = (height, width, str(device))
+        enc = self._position_cache.get(key)
+        if enc is None:
+            enc = bev_position_encoding(
+                height, width, self.point_cloud_range, self.x_step, self.y_step, device
+            )
+            self._position_cache[key] = enc
+        return enc
+
+    def prompt_vector(self, text: TextFeatures) -> Tensor:
+        """Max over the valid tokens of the token MLP: ``(B, L, C_t)`` -> ``(B, T)``."""
+        tokens = self.token_mlp(text.tokens)
+        tokens = tokens.masked_fill(~text.mask[:, :, None], float('-inf'))
+        return tokens.amax(dim=1)
+
+    def forward(self, x: Tensor, text: TextFeatures) -> Tensor:
+        """The bias to add to the heatmap logits.
+
+        Args:
+            x (Tensor): The head's input ``(B, C, H, W)`` (rows along y, columns along x, as
+                mmdet3d's BEV maps).
+            text (TextFeatures): One prompt per map: tokens ``(B, L, C_t)``, mask ``(B, L)``
+                (at least one valid token per prompt).
+
+        Returns:
+            Tensor: ``(B, N, H, W)`` logit bias.
+
+        Raises:
+            ValueError: Shapes that do not match the module or each other.
+        """
+        if x.dim() != 4 or x.shape[1] != self.in_channels:
+            raise ValueError(
+                f'PromptHeatmapPrior: expected a (B, {self.in_channels}, H, W) map, '
+                f'got {tuple(x.shape)}'
+            )
+        if text.tokens.shape[0] != x.shape[0] or text.channels != self.text_channels:
+            raise ValueError(
+                f'PromptHeatmapPrior: {text.tokens.shape[0]} prompts of width {text.channels} '
+                f'for {x.shape[0]} maps (expected width {self.text_channels})'
+            )
+        b, _, h, w = x.shape
+        p = self.prompt_vector(text)  # (B, T)
+        pos = self.position_encoding(h, w, x.device).to(x.dtype)  # (K, H, W)
+        place = self.w_place(p).view(b, self.num_classes, self.num_position)
+        bias = torch.einsum('bnk,khw->bnhw', place, pos)
+        content = self.w_content(p).view(b, self.num_classes, self.content_channels)
+        bias = bias + torch.einsum('bnp,bphw->bnhw', content, self.content(x))
+        return bias + self.w_bias(p)[:, :, None, None]

@@ -1,0 +1,244 @@
+"""PromptHeatmapPrior (PHP): shapes, gradients from the first step, that its place prior moves
+the answer between a "left" and a "right" prompt on a hand-built BEV map, and its attachment
+to a CenterPoint detector's heatmaps (``heatmap_prior=`` of ``TextConditioned3DDetector``)."""
+
+import pytest
+import torch
+from mmdet3d.registry import MODELS
+from mmengine.optim import OptimWrapper
+from torch import nn
+
+import t2r_plugin  # noqa: F401  (registration)
+from t2r_plugin.models import TextFeatures
+from t2r_plugin.models.text_fusion import PromptHeatmapPrior
+from t2r_plugin.testing import (
+    assert_same_detections,
+    crop_point_cloud_range,
+    load_config,
+    model_point_features,
+    random_text_features,
+    synthetic_frame,
+)
+from tests import REPO
+from tests.models._text_detectors import TEXT_CONFIGS
+
+PCR = [0, -25.6, -3, 51.2, 25.6, 2]
+
+
+def build(c: int = 8, ct: int = 16, n: int = 3, **kw) -> PromptHeatmapPrior:
+    prior = MODELS.build(
+        dict(
+            type='PromptHeatmapPrior',
+            in_channels=c,
+            text_channels=ct,
+            num_classes=n,
+            point_cloud_range=PCR,
+            **kw,
+        )
+    )
+    prior.init_weights()
+    return prior
+
+
+def test_shapes_and_gradients_from_the_first_step():
+    prior = build(token_channels=12, content_channels=5)
+    x = torch.randn(3, 8, 10, 12, requires_grad=True)
+    text = random_text_features(3)
+    bias = prior(x, text)
+    assert bias.shape == (3, 3, 10, 12)
+    assert not bias.any()  # the coefficient maps start at zero: no bias
+    bias.square().add(bias).sum().backward()
+    # the bias is added to the logits: its coefficient maps get a gradient at once (PGF's
+    # place path, behind a zero-initialised gate, does not)
+    for layer in (prior.w_place, prior.w_content, prior.w_bias):
+        assert layer.weight.grad.abs().sum() > 0
+    prior.zero_grad()
+    x.grad = None
+    for layer in (prior.w_place, prior.w_content, prior.w_bias):
+        nn.init.normal_(layer.weight, std=0.1)  # as after the first steps
+    prior(x, text).square().mean().backward()
+    assert x.grad is not None and x.grad.abs().sum() > 0
+    missing = [n for n, p in prior.named_parameters() if p.grad is None or not p.grad.any()]
+    assert not missing, missing
+    # any grid size: the position encoding is built for the map it gets
+    assert prior(torch.randn(2, 8, 5, 7), random_text_features(2)).shape == (2, 3, 5, 7)
+
+
+def test_padding_tokens_do_not_change_the_bias():
+    prior = build().eval()
+    nn.init.normal_(prior.w_place.weight, std=0.1)
+    x = torch.randn(2, 8, 6, 6)
+    text = random_text_features(2)
+    mask = text.mask.clone()
+    mask[:, -2:] = False
+    padded = TextFeatures(text.tokens.clone(), mask, text.pooled)
+    changed = TextFeatures(text.tokens.clone(), mask, text.pooled)
+    changed.tokens[:, -2:] = 100.0
+    with torch.no_grad():
+        assert torch.allclose(prior(x, padded), prior(x, changed))
+        other = TextFeatures(text.tokens.flip(0), text.mask.flip(0), text.pooled.flip(0))
+        assert not torch.allclose(prior(x, text), prior(x, other))
+
+
+@pytest.mark.parametrize(
+    'kw, match',
+    [
+        (dict(point_cloud_range=[0, 0, 0, 0, 1, 1]), 'point_cloud_range'),
+        (dict(point_cloud_range=[0, 1, 2]), 'point_cloud_range'),
+        (dict(num_classes=0), 'positive'),
+        (dict(token_channels=0), 'positive'),
+        (dict(x_step=0), 'positive'),
+    ],
+)
+def test_bad_arguments_are_clear_errors(kw, match):
+    args = dict(in_channels=8, text_channels=16, num_classes=3, point_cloud_range=PCR)
+    args.update(kw)
+    with pytest.raises(ValueError, match=match):
+        PromptHeatmapPrior(**args)
+
+
+def test_wrong_shapes_are_clear_errors():
+    prior = build()
+    with pytest.raises(ValueError, match=r'\(B, 8, H, W\)'):
+        prior(torch.randn(2, 4, 6, 6), random_text_features(2))
+    with pytest.raises(ValueError, match='3 prompts'):
+        prior(torch.randn(2, 8, 6, 6), random_text_features(3))
+
+
+def test_place_prior_moves_the_answer_between_left_and_right_prompts():
+    """The same object twice, at y = +9.6 m (row 12) and y = -9.6 m (row 3): a shared 1x1
+    heatmap conv scores both alike; with PHP's bias, prompt 0 picks the left one and prompt 1
+    the right one (prompts differ only in which token feature is on, like "left"/"right")."""
+    torch.manual_seed(0)
+    c, h, w = 8, 16, 16
+    x = torch.zeros(1, c, h, w)
+    blob = torch.randn(c, generator=torch.Generator().manual_seed(0)).abs() + 0.5
+    left, right = (12, 8), (3, 8)
+    x[0, :, left[0], left[1]] = blob
+    x[0, :, right[0], right[1]] = blob
+    x = x.expand(2, -1, -1, -1).contiguous()
+    tokens = torch.zeros(2, 2, 16)
+    tokens[0, :, 0] = 1.0
+    tokens[1, :, 1] = 1.0
+    text = TextFeatures(tokens, torch.ones(2, 2, dtype=torch.bool), tokens.mean(1))
+    prior = build(n=1, norm_cfg=dict(type='GN', num_groups=1))
+    head = nn.Conv2d(c, 1, 1)
+    target = torch.zeros(2, 1, h, w)
+    target[0, 0, left[0], left[1]] = 1
+    target[1, 0, right[0], right[1]] = 1
+    weight = torch.ones_like(target)
+    weight[:, :, [left[0], right[0]], 8] = 50.0  # the two object cells dominate the loss
+    opt = torch.optim.Adam(list(prior.parameters()) + list(head.parameters()), lr=0.02)
+    prior.train()
+    for _ in range(100):
+        logits = head(x) + prior(x, text)
+        loss = nn.functional.binary_cross_entropy_with_logits(logits, target, weight=weight)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    prior.eval()
+    with torch.no_grad():
+        plain = head(x)[:, 0]
+        logits = (head(x) + prior(x, text))[:, 0]
+    # the head alone cannot tell the two objects apart, whatever the prompt
+    assert plain[0][left] == pytest.approx(plain[0][right].item(), abs=1e-5)
+    assert logits[0][left] > logits[0][right] + 2.0  # "left": the left object
+    assert logits[1][right] > logits[1][left] + 2.0  # "right": the right object
+
+
+# ------------------------------------------------------------------ attached to a detector
+_BUILT = {}
+
+
+def detector():
+    """The text-conditioned CenterPoint-pillar Talk2Radar config (cropped) with PHP."""
+    if 'model' not in _BUILT:
+        cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
+        pcr = crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
+        cfg.model.heatmap_prior = dict(type='PromptHeatmapPrior', point_cloud_range=pcr)
+        torch.manual_seed(0)
+        model = MODELS.build(cfg.model)
+        model.init_weights()
+        _BUILT.update(model=model, cfg=cfg, pcr=pcr)
+    return _BUILT['model'], _BUILT['cfg'], _BUILT['pcr']
+
+
+def _batch(items):
+    return dict(inputs=dict(points=[p for p, _ in items]), data_samples=[s for _, s in items])
+
+
+def _frames(cfg, pcr, prompts):
+    return [
+        synthetic_frame(pcr, model_point_features(cfg.model), prompt=p, seed=i, label=2, box_dim=7)
+        for i, p in enumerate(prompts)
+    ]
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_the_prior_is_added_to_every_task_heatmap():
+    model, cfg, pcr = detector()
+    head = model.pts_bbox_head
+    classes = head.num_classes
+    assert model.heatmap_prior.num_classes == sum(classes) == 3
+    assert model.heatmap_prior.in_channels == head.in_channels
+    model.eval()
+    points, sample = _frames(cfg, pcr, ['the car on the left'])[0]
+    data = model.data_preprocessor(_batch([(points, sample)]), False)
+    outs = []
+    hook = head.register_forward_hook(lambda m, a, out: outs.append(out))
+    try:
+        with torch.no_grad():
+            model.predict(data['inputs'], data['data_samples'])
+            zero = model.heatmap_prior.w_bias.bias.clone()
+            model.heatmap_prior.w_bias.bias.copy_(torch.tensor([0.0, 0.0, 1.5]))
+            model.predict(data['inputs'], data['data_samples'])
+            model.heatmap_prior.w_bias.bias.copy_(zero)
+    finally:
+        hook.remove()
+    # our hook runs before the one registered here, so outs hold the biased heatmaps; the
+    # bias of the third class (the third task) moves that heatmap alone, by exactly 1.5
+    (first, second) = outs
+    for task in range(len(classes)):
+        delta = second[task][0]['heatmap'] - first[task][0]['heatmap']
+        want = 1.5 if task == 2 else 0.0
+        assert torch.allclose(delta, torch.full_like(delta, want), atol=1e-5), task
+        assert torch.equal(second[task][0]['reg'], first[task][0]['reg'])
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_a_training_step_trains_the_prior_and_multi_prompt_inference_matches():
+    model, cfg, pcr = detector()
+    model.train()
+    items = _frames(cfg, pcr, ['the car on the left', 'the cars farther than 10 m'])
+    prior = model.heatmap_prior
+    maps = (prior.w_place, prior.w_content, prior.w_bias)
+    before = [layer.weight.detach().clone() for layer in maps]
+    optim = OptimWrapper(torch.optim.AdamW(model.parameters(), lr=1e-3))
+    log = model.train_step(_batch(items), optim)
+    assert torch.isfinite(log['loss'])
+    # the coefficient maps start at zero and move in the first step (their gradient is
+    # direct); the layers behind them get a gradient once they are non-zero
+    assert all(w.abs().sum() == 0 for w in before)
+    assert all(layer.weight.abs().sum() > 0 for layer in maps)
+
+    model.eval()
+    with torch.no_grad():
+        nn.init.normal_(model.heatmap_prior.w_place.weight, std=0.05)
+    points, sample = items[0]
+    prompts = ['the car on the left', 'the car on the right', 'all the cars']
+    multi = model.predict_prompts(_batch([(points, sample)]), prompts)
+    with torch.no_grad():
+        for prompt, got in zip(prompts, multi, strict=True):
+            single = sample.clone()
+            single.set_metainfo(dict(prompt=prompt))
+            want = model.test_step(_batch([(points, single)]))[0].pred_instances_3d
+            assert_same_detections(got.pred_instances_3d, want)
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_a_head_without_heatmaps_is_a_clear_error():
+    cfg = load_config(REPO / TEXT_CONFIGS['pointpillars'])
+    crop_point_cloud_range(cfg.model, (0.0, -5.12, 10.24, 5.12), fast_test=True)
+    cfg.model.heatmap_prior = dict(type='PromptHeatmapPrior', point_cloud_range=PCR)
+    with pytest.raises(TypeError, match='CenterPoint-style head'):
+        MODELS.build(cfg.model)
