@@ -28,14 +28,14 @@ import mmengine
 import numpy as np
 from mmengine.config import Config, ConfigDict
 
-from t2r_plugin.config_files import DEMO_CONFIG, PGF_DEMO_CONFIG, config_file
+from t2r_plugin.config_files import DEMO_CONFIG, PGF_DEMO_CONFIG, PHP_DEMO_CONFIG, config_file
 
 SENSOR = 'radar_5frames'
 #: (frames, iterations, validation samples) of the two sizes; the default fits 15 minutes on
 #: 2 CPU cores, ``--quick`` about one minute.
 SIZES = {'default': (600, 400, None), 'quick': (20, 6, 12)}
 #: The config of each ``t2r demo --fusion`` choice.
-FUSION_CONFIGS = {'ggf': DEMO_CONFIG, 'pgf': PGF_DEMO_CONFIG}
+FUSION_CONFIGS = {'ggf': DEMO_CONFIG, 'pgf': PGF_DEMO_CONFIG, 'ggf-php': PHP_DEMO_CONFIG}
 KEY_FIGURES = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11', 'EAA/mAOS_R11', 'DCA/mAOS_R11')
 
 
@@ -45,7 +45,7 @@ def text_blind(model_cfg: ConfigDict) -> ConfigDict:
     if cfg.get('type') != 'TextConditioned3DDetector':
         return cfg
     cfg['type'] = cfg.pop('detector_type')
-    for key in ('text_encoder', 'fusion', 'prompt_key'):
+    for key in ('text_encoder', 'fusion', 'prompt_key', 'heatmap_prior'):
         cfg.pop(key, None)
     return cfg
 
@@ -191,7 +191,13 @@ def render_validation_pictures(
 
 
 def render_side_pair(
-    cfg: Config, checkpoint: str, data_root: str, seed: int, out_dir: str, score_thr: float = 0.3
+    cfg: Config,
+    checkpoint: str,
+    data_root: str,
+    seed: int,
+    out_dir: str,
+    score_thr: float = 0.3,
+    prompt_sampling: str = 'random',
 ) -> Optional[dict]:
     """One frame asked for the same class "on the left" and "on the right": two pictures.
 
@@ -215,7 +221,9 @@ def render_side_pair(
         frame_ids = [line.strip() for line in f if line.strip()]
     rng = np.random.default_rng(seed)
     for fid in frame_ids:
-        frame = synthesize_frame(int(fid), seed=seed, sensor=SENSOR)
+        frame = synthesize_frame(
+            int(fid), seed=seed, sensor=SENSOR, prompt_sampling=prompt_sampling
+        )
         objects = [o.kinematics for o in frame.objects]
         side = [
             p
@@ -272,8 +280,13 @@ def run_demo(
     quick: bool = False,
     seed: int = 0,
     fusion: str = 'ggf',
+    prompt_sampling: str = 'random',
 ) -> dict:
-    """Run the whole demo; returns (and writes to ``out/summary.json``) the summary."""
+    """Run the whole demo; returns (and writes to ``out/summary.json``) the summary.
+
+    ``fusion`` picks T-RadarNet's config (:data:`FUSION_CONFIGS`); ``prompt_sampling`` the
+    synthetic set's prompts (``t2r synth --prompt-sampling``).
+    """
     from t2r_plugin.datasets.synthetic import generate_dataset
     from t2r_plugin.datasets.vod_converter import create_info_files
     from t2r_plugin.evaluation.functional.prompt_following import evaluate_prompt_following
@@ -289,7 +302,9 @@ def run_demo(
     mmengine.mkdir_or_exist(out)
 
     print(f'[t2r demo] 1/4 writing {frames} synthetic frames to {data_root}', flush=True)
-    synth = generate_dataset(data_root, num_frames=frames, seed=seed, sensor=SENSOR)
+    synth = generate_dataset(
+        data_root, num_frames=frames, seed=seed, sensor=SENSOR, prompt_sampling=prompt_sampling
+    )
     create_info_files(data_root, sensor=SENSOR, out_dir=osp.join(data_root, SENSOR))
 
     runs = {}
@@ -309,7 +324,13 @@ def run_demo(
         checkpoint = osp.join(out, name, f'iter_{iters}.pth')
         print(f'[t2r demo] {name}: counterfactual prompt pairs on the val frames', flush=True)
         following = evaluate_prompt_following(
-            cfg, checkpoint, data_root, seed, SENSOR, max_frames=val_samples
+            cfg,
+            checkpoint,
+            data_root,
+            seed,
+            SENSOR,
+            max_frames=val_samples,
+            prompt_sampling=prompt_sampling,
         )
         runs[name] = dict(
             config=cfg,
@@ -325,7 +346,12 @@ def run_demo(
         model['config'], model['checkpoint'], osp.join(out, 'pictures')
     )
     side_pair = render_side_pair(
-        model['config'], model['checkpoint'], data_root, seed, osp.join(out, 'pictures')
+        model['config'],
+        model['checkpoint'],
+        data_root,
+        seed,
+        osp.join(out, 'pictures'),
+        prompt_sampling=prompt_sampling,
     )
     summary = dict(
         out=out,
@@ -333,6 +359,7 @@ def run_demo(
         frames=frames,
         iterations=iters,
         fusion=fusion,
+        prompt_sampling=prompt_sampling,
         prompts=synth.get('prompts'),
         seconds=round(time.time() - start, 1),
         pictures=pictures,

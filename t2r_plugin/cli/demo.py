@@ -20,9 +20,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--seed', type=int, default=0)
     p.add_argument(
         '--fusion',
-        choices=('ggf', 'pgf'),
+        choices=('ggf', 'pgf', 'ggf-php'),
         default='ggf',
-        help="T-RadarNet's text fusion: the paper's GGF or Place-Gated Fusion (issue 26)",
+        help="T-RadarNet's text conditioning: the paper's GGF, Place-Gated Fusion, or GGF plus "
+        'the Prompt Heatmap Prior on the head (issue 26)',
+    )
+    p.add_argument(
+        '--prompt-sampling',
+        choices=('random', 'contrastive'),
+        default='random',
+        help='the synthetic prompts (t2r synth --prompt-sampling)',
     )
     p.set_defaults(func=run)
 
@@ -39,5 +46,6 @@ def run(args: argparse.Namespace) -> int:
         quick=args.quick,
         seed=args.seed,
         fusion=args.fusion,
+        prompt_sampling=args.prompt_sampling,
     )
     return 0

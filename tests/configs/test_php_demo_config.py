@@ -1,0 +1,57 @@
+"""The GGF + Prompt Heatmap Prior demo config: the GGF demo with ``heatmap_prior`` on the head;
+it trains a couple of iterations on a contrastive synthetic set, the counterfactual evaluation
+runs on its checkpoint, and its text-blind twin drops the prior with the text."""
+
+import os.path as osp
+
+import pytest
+from mmengine.config import Config
+
+import t2r_plugin.registration  # noqa: F401
+from t2r_plugin.config_files import DEMO_CONFIG, PHP_DEMO_CONFIG, config_file
+from t2r_plugin.demo import FUSION_CONFIGS, demo_config, text_blind
+from t2r_plugin.engine.runner import Talk2RadarRunner
+from t2r_plugin.evaluation.functional.prompt_following import ATTRIBUTES, evaluate_prompt_following
+from t2r_plugin.models.text_fusion import PromptHeatmapPrior
+from t2r_plugin.testing import short_run, single_thread, write_synthetic_set
+
+
+def test_the_config_is_the_ggf_demo_plus_the_heatmap_prior():
+    cfg = Config.fromfile(str(config_file(PHP_DEMO_CONFIG)))
+    prior = cfg.model.heatmap_prior
+    assert prior.type == 'PromptHeatmapPrior'
+    assert prior.point_cloud_range == cfg.point_cloud_range
+    ggf = Config.fromfile(str(config_file(DEMO_CONFIG)))
+    del cfg.model['heatmap_prior']
+    assert cfg.model == ggf.model and cfg.train_dataloader == ggf.train_dataloader
+    assert FUSION_CONFIGS['ggf-php'] == PHP_DEMO_CONFIG
+
+
+def test_the_text_blind_twin_has_no_prior():
+    cfg = Config.fromfile(str(config_file(PHP_DEMO_CONFIG)))
+    blind = text_blind(cfg.model)
+    assert blind.type == 'CenterPoint'
+    assert not {'heatmap_prior', 'text_encoder', 'fusion'} & set(blind)
+
+
+@pytest.mark.slow
+def test_the_config_trains_on_contrastive_prompts_and_answers_counterfactual_pairs(tmp_path):
+    data = write_synthetic_set(tmp_path / 'data', 12, seed=4, prompt_sampling='contrastive')
+    work = str(tmp_path / 'work')
+    cfg = demo_config(data.root, work, 2, True, config=PHP_DEMO_CONFIG)
+    short_run(cfg, data.root, work, iters=2, batch_size=4)
+    with single_thread():
+        runner = Talk2RadarRunner.from_cfg(cfg)
+        runner.train()
+    assert isinstance(runner.model.heatmap_prior, PromptHeatmapPrior)
+    with open(osp.join(work, 'last_checkpoint')) as f:
+        ckpt = f.read().strip()
+    with single_thread():
+        res = evaluate_prompt_following(
+            cfg, ckpt, data.root, 4, data.sensor, max_frames=2, prompt_sampling='contrastive'
+        )
+    assert res['frames'] >= 1 and res['prompts'] > 0
+    assert set(res['summary']['grammar']) == set(ATTRIBUTES)
+    # the set must be rebuilt with the sampling it was written with
+    with pytest.raises(ValueError, match='prompt sampling'), single_thread():
+        evaluate_prompt_following(cfg, ckpt, data.root, 4, data.sensor, max_frames=2)
