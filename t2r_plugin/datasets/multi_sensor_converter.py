@@ -50,6 +50,30 @@ def _lidar2cam(info: dict) -> np.ndarray:
     return np.asarray(info['images']['CAM2']['lidar2cam'], dtype=np.float64)
 
 
+def default_reference(sensors: Sequence[str]) -> str:
+    """The reference sensor when none is named: ``lidar`` if among ``sensors``, else the first."""
+    return 'lidar' if 'lidar' in sensors else sensors[0]
+
+
+def sensor_to_reference(sensor_lidar2cam, reference_lidar2cam) -> np.ndarray:
+    """The 4 x 4 map ``lidar2ref`` from a sensor's frame to the reference sensor's frame.
+
+    Both sensors see the same camera: ``inv(lidar2cam_reference) @ lidar2cam_sensor``, each
+    ``R0_rect @ Tr_velo_to_cam`` of its own folder's calibration
+    (:func:`~t2r_plugin.io.kitti.calib_to_matrices`).
+
+    Args:
+        sensor_lidar2cam: (4, 4) the sensor's frame -> rectified camera.
+        reference_lidar2cam: (4, 4) the reference sensor's frame -> rectified camera.
+
+    Returns:
+        (4, 4) float64, applied to points by
+        :func:`~t2r_plugin.datasets.transforms.multi_sensor.to_reference_frame`.
+    """
+    reference = np.asarray(reference_lidar2cam, dtype=np.float64)
+    return np.linalg.inv(reference) @ np.asarray(sensor_lidar2cam, dtype=np.float64)
+
+
 def join_sensor_infos(root: str, infos: Dict[str, dict], reference: str, split: str) -> dict:
     """One split's infos of several sensors joined into multi-sensor samples.
 
@@ -96,7 +120,7 @@ def join_sensor_infos(root: str, infos: Dict[str, dict], reference: str, split: 
                         f'{_frame_file(root, reference, info, kind, split)} and '
                         f'{_frame_file(root, sensor, other, kind, split)}'
                     )
-            lidar2ref = np.linalg.inv(ref_cam) @ _lidar2cam(other)
+            lidar2ref = sensor_to_reference(_lidar2cam(other), ref_cam)
             sensors[sensor] = dict(other['lidar_points'], lidar2ref=lidar2ref.tolist())
         data_list.append(dict(info, sensors=sensors))
     metainfo = dict(ref['metainfo'], sensors=list(infos), reference_sensor=reference)
@@ -168,7 +192,7 @@ def create_multi_sensor_info_files(
         raise InvalidInputError(
             f'--sensors needs two or more distinct sensor folders, got {",".join(sensors)}'
         )
-    reference = reference or ('lidar' if 'lidar' in sensors else sensors[0])
+    reference = reference or default_reference(sensors)
     if reference not in sensors:
         raise InvalidInputError(
             f'the reference sensor {reference!r} is not one of --sensors {",".join(sensors)}'

@@ -57,6 +57,23 @@ def _as_matrix(value, source: str) -> np.ndarray:
     return matrix
 
 
+def to_reference_frame(points: np.ndarray, lidar2ref) -> np.ndarray:
+    """A sensor's points moved to the reference frame; the feature columns stay as measured.
+
+    Args:
+        points: (N, F >= 3) float32 points in the sensor's frame (m).
+        lidar2ref: (4, 4) rigid map to the reference frame
+            (:func:`~t2r_plugin.datasets.multi_sensor_converter.sensor_to_reference`).
+
+    Returns:
+        (N, F) float32, a new array: x, y, z in the reference frame, the other columns copied.
+    """
+    matrix = np.asarray(lidar2ref, dtype=np.float64)
+    out = np.array(points, dtype=np.float32, copy=True)
+    out[:, :3] = out[:, :3] @ matrix[:3, :3].T.astype(np.float32) + matrix[:3, 3]
+    return out
+
+
 @TRANSFORMS.register_module()
 class LoadMultiSensorPoints(BaseTransform):
     """Load every sensor's points of a sample in the reference frame (module docstring).
@@ -154,16 +171,29 @@ class LoadMultiSensorPoints(BaseTransform):
             names = list(self.loaders[name].use_features)
             return np.zeros((0, len(names)), dtype=np.float32), names
         loaded = self.loaders[name].transform(dict(lidar_points=dict(entry)))
-        points = loaded['points'].tensor.numpy().astype(np.float32, copy=True)
+        points = loaded['points'].tensor.numpy()
         if 'lidar2ref' not in entry:
             raise InvalidInputError(f'{entry.get("lidar_path", folder)}: no lidar2ref')
         matrix = _as_matrix(entry['lidar2ref'], entry.get('lidar_path', folder))
-        points[:, :3] = points[:, :3] @ matrix[:3, :3].T.astype(np.float32) + matrix[:3, 3]
-        return points, list(loaded['point_feature_names'])
+        return to_reference_frame(points, matrix), list(loaded['point_feature_names'])
 
     def transform(self, results: dict) -> dict:
         """Load every sensor (keys in the class docstring)."""
         clouds = {name: self._load(name, results) for name in self.sensors}
+        return self.add_clouds(results, clouds)
+
+    def add_clouds(self, results: dict, clouds: Dict[str, tuple]) -> dict:
+        """Put loaded clouds into ``results`` as :meth:`transform` does.
+
+        Args:
+            results: The sample's results dict (changed in place).
+            clouds: ``{name: (points (N, F) float32 in the reference frame, feature names)}``
+                for every sensor of :attr:`sensors`, in their order (an absent sensor: an empty
+                cloud of its ``use_features``).
+
+        Returns:
+            ``results`` with the keys of the class docstring.
+        """
         points_class = get_points_type(self.coord_type)
         results['sensor_point_counts'] = {n: int(p.shape[0]) for n, (p, _) in clouds.items()}
         if self.early_fusion:
