@@ -38,11 +38,17 @@ __all__ = [
     'write_png',
     'GT_COLOUR',
     'PRED_COLOUR',
+    'LIDAR_COLOUR',
 ]
 
 DEFAULT_RANGE = (0.0, -25.6, -3.0, 51.2, 25.6, 2.0)
 #: Column of VoD radar points holding the ego-motion compensated radial velocity (m/s).
 VELOCITY_DIM = 5
+#: The one colour of a second (LiDAR) cloud: a neutral grey, apart from the radar's scale.
+LIDAR_COLOUR = '#8c8c8c'
+#: Marker sizes (points^2) of the LiDAR dots and of the radar points drawn over them.
+LIDAR_SIZE = 2.0
+RADAR_OVER_LIDAR_SIZE = 12.0
 
 
 @dataclass
@@ -121,6 +127,7 @@ def draw_bev(
     layers: Sequence[BoxLayer],
     point_cloud_range: Sequence[float] = DEFAULT_RANGE,
     colour_dim: Optional[int] = VELOCITY_DIM,
+    lidar_points: Optional[np.ndarray] = None,
 ):
     """Draw the BEV of points and box layers into ``ax`` (texts: :func:`label_bev`).
 
@@ -130,6 +137,9 @@ def draw_bev(
         layers: Box layers (:func:`~t2r_plugin.visualization.boxes.box_layers`).
         point_cloud_range: (x0, y0, z0, x1, y1, z1) extent of the picture, m.
         colour_dim: Point column that sets the colour (see :func:`point_colour_scale`).
+        lidar_points: (L, C) a second, LiDAR cloud in the same frame, or None: small dots of
+            :data:`LIDAR_COLOUR` under ``points``, which are then drawn larger with a black
+            edge; the legend names both clouds.
 
     Returns:
         ``(scatter, anchors)``: the points' scatter artist (None without points) and per
@@ -144,20 +154,45 @@ def draw_bev(
         if x0 <= r <= x1:
             ax.text(0.3, r, f'{r} m', color='#888888', fontsize=7, va='bottom', clip_on=True)
     scatter = None
+    two_clouds = lidar_points is not None
+    if two_clouds and len(lidar_points):
+        ax.scatter(
+            -lidar_points[:, 1],
+            lidar_points[:, 0],
+            c=LIDAR_COLOUR,
+            s=LIDAR_SIZE,
+            linewidths=0,
+            zorder=0.9,
+        )
     if len(points):
         scale = point_colour_scale(points, colour_dim)
+        style = dict(s=6, linewidths=0)
+        if two_clouds:  # the radar's stationary points are near-grey: an edge sets them apart
+            style = dict(s=RADAR_OVER_LIDAR_SIZE, linewidths=0.4, edgecolors='black')
         scatter = ax.scatter(
             -points[:, 1],
             points[:, 0],
             c=scale.values,
-            s=6,
             cmap=scale.cmap,
             vmin=scale.vmin,
             vmax=scale.vmax,
-            linewidths=0,
             zorder=1,
+            **style,
         )
-        scatter.t2r_label = scale.label
+        scatter.t2r_label = ('radar ' if two_clouds else '') + scale.label
+    if two_clouds:
+        ax.scatter(
+            [],
+            [],
+            s=RADAR_OVER_LIDAR_SIZE,
+            c='white',
+            edgecolors='black',
+            linewidths=0.4,
+            label=f'radar points ({len(points)}, colour bar)',
+        )
+        ax.scatter(
+            [], [], s=12, c=LIDAR_COLOUR, linewidths=0, label=f'LiDAR points ({len(lidar_points)})'
+        )
     anchors = [_draw_layer(ax, layer, (x0, y0, x1, y1)) for layer in layers]
     # the legend lists what is drawn: the layers the scene holds, with their counts
     for layer in layers:
@@ -264,7 +299,9 @@ def render_bev(
     fig = Figure(figsize=(6.4, 5.6), dpi=dpi, layout='constrained')
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
-    scatter, anchors = draw_bev(ax, scene.points, layers, point_cloud_range, colour_dim)
+    scatter, anchors = draw_bev(
+        ax, scene.points, layers, point_cloud_range, colour_dim, scene.lidar_points
+    )
     if scatter is not None:
         fig.colorbar(scatter, ax=ax, fraction=0.04, pad=0.02, label=scatter.t2r_label)
     ax.set_title('\n'.join(textwrap.wrap(scene.prompt, 70)) or '(no prompt)', fontsize=9)

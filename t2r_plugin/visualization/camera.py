@@ -171,6 +171,7 @@ def draw_camera(
     lidar2cam: np.ndarray,
     cam2img: np.ndarray,
     colours=None,
+    lidar_points: Optional[np.ndarray] = None,
 ):
     """Draw the image, the projected points and box layers into ``ax``.
 
@@ -183,6 +184,8 @@ def draw_camera(
         cam2img: (4, 4) or (3, 4) P2.
         colours: :class:`~t2r_plugin.visualization.bev.ColourScale` of the points (the BEV's,
             so both views share one colour bar); None draws them white.
+        lidar_points: (L, C) a second, LiDAR cloud in the same frame: small dots of
+            :data:`~t2r_plugin.visualization.bev.LIDAR_COLOUR` under ``points``.
 
     Returns:
         Per layer the (N, 2) label anchors (top of each visible box; NaN: not visible), for
@@ -192,6 +195,11 @@ def draw_camera(
 
     height, width = image.shape[:2]
     ax.imshow(image, interpolation='bilinear')
+    if lidar_points is not None and len(lidar_points):
+        from t2r_plugin.visualization.bev import LIDAR_COLOUR, LIDAR_SIZE
+
+        uv, _, _ = project_points_to_image(lidar_points, lidar2cam, cam2img, (height, width))
+        ax.scatter(uv[:, 0], uv[:, 1], c=LIDAR_COLOUR, s=LIDAR_SIZE, linewidths=0, zorder=1.9)
     if len(points):
         uv, depth, index = project_points_to_image(points, lidar2cam, cam2img, (height, width))
         order = np.argsort(-depth)  # far points first, near ones on top

@@ -3,8 +3,9 @@
 The pictures (:func:`~t2r_plugin.visualization.render_bev`,
 :func:`~t2r_plugin.visualization.render_scene`, :func:`~t2r_plugin.visualization.scene_figure`)
 and their box layers take a :class:`Scene`; how they draw it (extent, colours, thresholds,
-resolution) stays in their keyword arguments. Something new to draw (a second point cloud, say)
-is a field here and its drawing code, not a new argument of every function.
+resolution) stays in their keyword arguments. Something new to draw is a field here and its
+drawing code, not a new argument of every function: the second cloud of a multi-sensor frame
+(``lidar_points``) is one.
 
 Three kinds of boxes, each drawn only when the scene holds it (``None``: not drawn, not in the
 legend):
@@ -54,6 +55,9 @@ class Scene:
         lidar2cam: (4, 4) sensor -> rectified camera (``R0_rect @ Tr_velo_to_cam``), needed
             with ``image``.
         cam2img: (4, 4) or (3, 4) P2, needed with ``image``.
+        lidar_points: (L, C >= 3) a second cloud, LiDAR, in the same frame as ``points``
+            (a multi-sensor frame: ``points`` are then its radar's); drawn small in one
+            neutral colour under ``points``, apart from their colour scale. None: not drawn.
 
     Raises:
         ValueError: Points that are not (N, C >= 3), labels or scores whose number differs
@@ -73,11 +77,18 @@ class Scene:
     image: Union[None, str, os.PathLike, np.ndarray] = None
     lidar2cam: Optional[np.ndarray] = None
     cam2img: Optional[np.ndarray] = None
+    lidar_points: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float32)
         if self.points.ndim != 2 or self.points.shape[1] < 3:
             raise ValueError(f'a picture needs (N, C >= 3) points, got shape {self.points.shape}')
+        if self.lidar_points is not None:
+            self.lidar_points = np.asarray(self.lidar_points, dtype=np.float32)
+            if self.lidar_points.ndim != 2 or self.lidar_points.shape[1] < 3:
+                raise ValueError(
+                    f'lidar_points must be (L, C >= 3), got shape {self.lidar_points.shape}'
+                )
         self.prompt = self.prompt or ''
         self.class_names = tuple(self.class_names)
         for kind, values in _BOX_VALUES.items():

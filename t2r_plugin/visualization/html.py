@@ -1,8 +1,9 @@
 """Interactive 3D pages of a frame's answers: one self-contained HTML file (plotly).
 
 The page holds plotly.js itself (no network needed to open it, nothing fetched): the point
-cloud coloured by compensated radial velocity (radar) or height, and each prompt's boxes as a
-layer of its own that the legend turns on and off. Hovering a box shows its class, score,
+cloud coloured by compensated radial velocity (radar) or height (a multi-sensor frame's LiDAR
+cloud beside it in grey, a layer of its own), and each prompt's boxes as a layer of its own
+that the legend turns on and off. Hovering a box shows its class, score,
 range and radial speed (the median compensated radial velocity of the radar points inside it);
 hovering a point shows its values.
 """
@@ -16,7 +17,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from t2r_plugin.io.outputs import atomic_write_text
-from t2r_plugin.visualization.bev import VELOCITY_DIM, point_colour_scale
+from t2r_plugin.visualization.bev import LIDAR_COLOUR, VELOCITY_DIM, point_colour_scale
 from t2r_plugin.visualization.boxes import (
     GT_COLOUR,
     OTHER_COLOUR,
@@ -147,6 +148,7 @@ def scene_page(
     colour_dim: Optional[int] = VELOCITY_DIM,
     score_thr: float = 0.0,
     objects: Optional[Dict] = None,
+    lidar_points: Optional[np.ndarray] = None,
 ):
     """The plotly figure of a frame and its prompts' boxes.
 
@@ -168,6 +170,9 @@ def scene_page(
         score_thr: Boxes below this score are left out.
         objects: The frame's objects, ``bboxes_3d`` ((J, 7), as above) and ``labels_3d``
             (J,), or None.
+        lidar_points: (L, C) a multi-sensor frame's LiDAR cloud in the frame of ``points``
+            (then its radar points): a layer of its own, small markers of one grey
+            (:data:`~t2r_plugin.visualization.bev.LIDAR_COLOUR`); None: no such layer.
 
     Returns:
         ``plotly.graph_objects.Figure``.
@@ -178,6 +183,21 @@ def scene_page(
     if points.ndim != 2 or points.shape[1] < 3:
         raise ValueError(f'an interactive page needs (N, C >= 3) points, got {points.shape}')
     traces = []
+    if lidar_points is not None:
+        lidar_points = np.asarray(lidar_points, dtype=np.float32)
+        if lidar_points.ndim != 2 or lidar_points.shape[1] < 3:
+            raise ValueError(f'lidar_points must be (L, C >= 3), got {lidar_points.shape}')
+        traces.append(
+            go.Scatter3d(
+                x=lidar_points[:, 0],
+                y=lidar_points[:, 1],
+                z=lidar_points[:, 2],
+                mode='markers',
+                name=f'LiDAR points ({len(lidar_points)})',
+                marker=dict(size=1.2, color=LIDAR_COLOUR),
+                hoverinfo='skip',
+            )
+        )
     if len(points):
         scale = point_colour_scale(points, colour_dim)
         names = _RADAR_NAMES if points.shape[1] == len(_RADAR_NAMES) else None
@@ -195,7 +215,7 @@ def scene_page(
                 y=points[:, 1],
                 z=points[:, 2],
                 mode='markers',
-                name=f'points ({len(points)})',
+                name=f'{"radar points" if lidar_points is not None else "points"} ({len(points)})',
                 marker=dict(
                     size=2.5,
                     color=scale.values,
@@ -284,7 +304,8 @@ def write_html(out_file: str, points: np.ndarray, results: Sequence[Dict], **kwa
         out_file: The ``.html`` file.
         points: See :func:`scene_page`.
         results: See :func:`scene_page`.
-        **kwargs: ``class_names``, ``title``, ``colour_dim``, ``score_thr``, ``objects``.
+        **kwargs: ``class_names``, ``title``, ``colour_dim``, ``score_thr``, ``objects``,
+            ``lidar_points``.
 
     Returns:
         ``out_file``.

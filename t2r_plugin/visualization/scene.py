@@ -3,7 +3,8 @@
 What is drawn is one :class:`~t2r_plugin.visualization.content.Scene`. Frames without a camera
 image (or pictures asked without one) fall back to the BEV alone. Both views share the boxes,
 their texts (every ground-truth box, the best ``label_top_k`` predictions) and one colour bar
-of the points (compensated radial velocity for radar).
+of the points (compensated radial velocity for radar); a multi-sensor scene's LiDAR cloud
+(``Scene.lidar_points``) is drawn in both views as small grey dots under the radar points.
 """
 
 from __future__ import annotations
@@ -63,13 +64,22 @@ def scene_figure(
         fig = Figure(figsize=(6.6, 6.2), dpi=dpi, layout='constrained')
         cam_ax, bev_ax = None, fig.add_subplot(1, 1, 1)
     FigureCanvasAgg(fig)
-    scatter, bev_anchors = draw_bev(bev_ax, points, layers, point_cloud_range, colour_dim)
+    scatter, bev_anchors = draw_bev(
+        bev_ax, points, layers, point_cloud_range, colour_dim, scene.lidar_points
+    )
     if scatter is not None:
         fig.colorbar(scatter, ax=bev_ax, fraction=0.04, pad=0.02, label=scatter.t2r_label)
     cam_anchors = None
     if cam_ax is not None:
         cam_anchors = draw_camera(
-            cam_ax, image, points, layers, scene.lidar2cam, scene.cam2img, colours
+            cam_ax,
+            image,
+            points,
+            layers,
+            scene.lidar2cam,
+            scene.cam2img,
+            colours,
+            lidar_points=scene.lidar_points,
         )
         cam_ax.set_title('camera (image_2)', fontsize=8)
         bev_ax.set_title("bird's-eye view", fontsize=8)
