@@ -13,7 +13,7 @@ import math
 import os
 import unicodedata
 import warnings
-from typing import Dict, List, Optional, Sequence, Tuple, Union
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import torch
@@ -25,6 +25,7 @@ from mmengine.dataset import Compose
 from mmengine.registry import init_default_scope
 
 from t2r_plugin.apis.checkpoint import load_weights, read_state_dict
+from t2r_plugin.apis.multi_sensor_inputs import SensorFrame, multi_sensor_spec, read_sensor_frame
 from t2r_plugin.datasets.point_checks import check_point_layout
 from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.kitti import (
@@ -207,12 +208,42 @@ def read_points_for(cfg: Config, points: PointsInput) -> np.ndarray:
     Raises:
         InvalidInputError: Naming the file (or ``<points array>``) and the problem.
     """
-    sensor = cfg.get('sensor', 'radar_5frames')
-    width = sensor_num_features(sensor)
     try:
         loader = dict(cfg.test_dataloader.dataset.pipeline[0])
     except (AttributeError, IndexError, KeyError, TypeError):
         loader = {}
+    return read_sensor_points(
+        points,
+        cfg.get('sensor', 'radar_5frames'),
+        loader.get('feature_names'),
+        loader.get('check_layout', True),
+    )
+
+
+def read_sensor_points(
+    points: PointsInput,
+    sensor: str,
+    feature_names: Optional[Sequence[str]] = None,
+    check_layout: bool = True,
+    allow_empty: bool = False,
+) -> np.ndarray:
+    """A point file or array of one sensor folder, checked as the point loader checks it.
+
+    Args:
+        points: A ``.bin`` file or an (N, F) array.
+        sensor: Its sensor folder (its width: 7 radar, 4 LiDAR).
+        feature_names: The file's column names (None: the defaults of the width).
+        check_layout: Check that the points read as that sensor's
+            (:func:`~t2r_plugin.datasets.point_checks.check_point_layout`).
+        allow_empty: Accept a cloud without points.
+
+    Returns:
+        (N, F) float32 points with all file columns.
+
+    Raises:
+        InvalidInputError: Naming the file (or ``<points array>``) and the problem.
+    """
+    width = sensor_num_features(sensor)
     if isinstance(points, (str, os.PathLike)):
         source = str(points)
         point_file_size(source, width)  # the converter's check, before anything is read
@@ -230,11 +261,23 @@ def read_points_for(cfg: Config, points: PointsInput) -> np.ndarray:
             )
         check_point_count(len(arr), source)
         buf = np.ascontiguousarray(arr).tobytes()
-    cloud = points_from_bytes(buf, width, source)[0]
-    if loader.get('check_layout', True):
-        names = loader.get('feature_names') or _default_names(width)
+    cloud = points_from_bytes(buf, width, source, allow_empty=allow_empty)[0]
+    if check_layout:
+        names = feature_names or _default_names(width)
         check_point_layout(cloud, list(names), source)
     return cloud
+
+
+def check_calib(calib: Union[str, os.PathLike, dict]) -> dict:
+    """A frame's calibration (``read_calib``'s dict) from a KITTI calib file or such a dict.
+
+    Raises:
+        InvalidInputError: A file that does not read (naming it).
+        ValueError: A dict without the keys or with matrices that are not finite / invertible.
+    """
+    if isinstance(calib, (str, os.PathLike)):
+        return read_calib(str(calib))
+    return _check_calib_dict(calib)
 
 
 #: Test-pipeline transforms that read the frame's calibration and image size (``images``).
@@ -251,7 +294,17 @@ def needs_calibration(cfg: Config) -> List[str]:
         pipeline = cfg.test_dataloader.dataset.pipeline
     except (AttributeError, KeyError, TypeError):
         return []
-    return [t['type'] for t in pipeline if t.get('type') in CALIBRATED_TRANSFORMS]
+    return [t['type'] for t in _flat_transforms(pipeline) if t.get('type') in CALIBRATED_TRANSFORMS]
+
+
+def _flat_transforms(pipeline: Sequence[dict]) -> List[dict]:
+    """The transform configs of a pipeline, those wrapped by ``MultiSensorAugment`` included."""
+    flat = []
+    for t in pipeline:
+        flat.append(t)
+        if t.get('type') == 'MultiSensorAugment':
+            flat += _flat_transforms(t.get('transforms') or [])
+    return flat
 
 
 def takes_prompts(cfg: Config) -> bool:
@@ -354,17 +407,21 @@ class Talk2RadarInferencer:
         self.class_names = tuple(
             dataset.get('metainfo', {}).get('classes') or cfg.get('class_names', ())
         )
-        if not pipeline or pipeline[0].get('type') != 'LoadTalk2RadarPoints':
+        first = pipeline[0].get('type') if pipeline else None
+        if first not in ('LoadTalk2RadarPoints', 'LoadMultiSensorPoints'):
             raise ValueError(
-                f'{source}: the test pipeline must start with '
-                f'LoadTalk2RadarPoints, got {pipeline[0].get("type") if pipeline else None}'
+                f'{source}: the test pipeline must start with LoadTalk2RadarPoints or '
+                f'LoadMultiSensorPoints, got {first}'
             )
         self.loader = Compose(pipeline[:1]).transforms[0]
         self.pipeline = Compose(pipeline[1:])
         self.needs_calibration = needs_calibration(cfg)
         #: Whether the model answers prompts (False: a text-blind detector, prompts optional).
         self.takes_prompts = hasattr(self.model, 'predict_prompts')
-        self.file_features = sensor_num_features(cfg.get('sensor', 'radar_5frames'))
+        #: The sensors of a multi-sensor config (None: one sensor, ``cfg.sensor``).
+        self.sensor_spec = multi_sensor_spec(cfg)
+        if self.sensor_spec is None:
+            self.file_features = sensor_num_features(cfg.get('sensor', 'radar_5frames'))
         text_encoder = getattr(self.model, 'text_encoder', None)
         self.max_tokens = getattr(text_encoder, 'max_length', None)
         self._tokenizer = getattr(getattr(text_encoder, 'tokenizer', None), 'tokenizer', None)
@@ -411,37 +468,126 @@ class Talk2RadarInferencer:
         results = dict(
             points=get_points_type('LIDAR')(kept, points_dim=kept.shape[1]),
             point_feature_names=names,
+            num_pts_feats=points.shape[1],
+            **self._sample_fields(),
+        )
+        return self._run_pipeline(results, calib, image_shape)
+
+    @staticmethod
+    def _sample_fields() -> dict:
+        return dict(
             sample_idx=0,
             frame_id='',
             prompt='',
             box_type_3d=LiDARInstance3DBoxes,
             box_mode_3d=Box3DMode.LIDAR,
-            num_pts_feats=points.shape[1],
         )
+
+    def _sensor_frame_data(self, frame: SensorFrame, image_shape: Tuple[int, int]) -> dict:
+        """The model input of a multi-sensor frame, through the config's own loader.
+
+        Each given cloud (already in the frame sensor's frame) keeps the loader's columns;
+        an absent sensor is the empty cloud the loader gives it (``allow_missing``).
+        """
+        spec = self.sensor_spec
+        clouds = {}
+        for name, folder in spec.folders.items():
+            loader = self.loader.loaders[name]
+            cloud = frame.clouds.get(folder)
+            if cloud is None:
+                names = list(loader.use_features)
+                clouds[name] = (np.zeros((0, len(names)), dtype=np.float32), names)
+                continue
+            file_names = spec.feature_names.get(folder) or _default_names(cloud.shape[1])
+            cols, kept = loader._columns(list(file_names), folder)
+            clouds[name] = (np.ascontiguousarray(cloud[:, cols]), kept)
+        results = self.loader.add_clouds(self._sample_fields(), clouds)
+        return self._run_pipeline(results, frame.matrices, image_shape)
+
+    def _run_pipeline(
+        self, results: dict, calib: Optional[dict], image_shape: Tuple[int, int]
+    ) -> dict:
         if calib is not None:
             # what a dataset sample holds (VoDDataset.parse_data_info): the matrices, and per
             # camera of the pipeline the matrices and the image size
             matrices = {k: v.tolist() for k, v in calib.items()}
             results.update(matrices)
             height, width = image_shape
-            cams = {t.cam for t in self.pipeline.transforms if hasattr(t, 'cam')} | {'CAM2'}
+            cams = {t.cam for t in _transforms_of(self.pipeline) if hasattr(t, 'cam')} | {'CAM2'}
             results['images'] = {
                 cam: dict(matrices, img_path=None, height=height, width=width)
                 for cam in sorted(cams)
             }
         packed = self.pipeline(results)
-        return dict(
-            inputs=dict(points=[packed['inputs']['points'].to(self.device)]),
-            data_samples=[packed['data_samples']],
+        inputs = {k: [v.to(self.device)] for k, v in packed['inputs'].items()}
+        return dict(inputs=inputs, data_samples=[packed['data_samples']])
+
+    def read_frame(
+        self,
+        points: Union[PointsInput, Mapping[str, PointsInput]],
+        calib: Union[str, dict, Mapping, None] = None,
+    ) -> SensorFrame:
+        """The clouds of a frame as the model sees them, with the calibration of their frame.
+
+        Args:
+            points: A single-sensor model's point file or array, or a multi-sensor model's
+                ``{sensor: file or array}``.
+            calib: The frame's calibration (single sensor), or ``{sensor: calibration}``.
+
+        Returns:
+            A :class:`~t2r_plugin.apis.multi_sensor_inputs.SensorFrame` (one cloud, keyed by
+            the config's ``sensor``, for a single-sensor model).
+        """
+        if self.sensor_spec is not None:
+            return read_sensor_frame(self.sensor_spec, points, calib, bool(self.needs_calibration))
+        if isinstance(points, Mapping):
+            raise InvalidInputError(
+                f'{self.cfg.filename or "the config"} reads one sensor '
+                f'({self.cfg.get("sensor", "radar_5frames")}): give its points as a file or an '
+                'array, not a dict of sensors'
+            )
+        sensor = self.cfg.get('sensor', 'radar_5frames')
+        return SensorFrame(
+            {sensor: self.load_points(points)},
+            {sensor: np.eye(4)},
+            self._calib_matrices(calib),
+            [],
+            multi_sensor=False,
         )
+
+    def _sensors_used(self, sample: Det3DDataSample, data: dict) -> List[str]:
+        """The sensor folders whose points the model used for one answer.
+
+        A multi-branch model records them (``metainfo['sensors_used']``, its sensor names);
+        an early-fusion model's are the sensors flagged in its input cloud (the loader's last
+        columns, ``is_<sensor>``), i.e. those with a point left after the range filter.
+        """
+        spec = self.sensor_spec
+        used = sample.metainfo.get('sensors_used')
+        if used is not None:
+            return [spec.folders.get(name, name) for name in used]
+        cloud = data['inputs']['points'][0]
+        if spec.early_fusion:
+            flags = cloud[:, cloud.shape[1] - len(spec.folders) :] > 0.5
+            present = flags.any(0).tolist()
+            return [folder for folder, ok in zip(spec.sensors, present) if ok]
+        return [  # a model that does not record them: the sensors with a point in range
+            spec.folders[name]
+            for name in spec.folders
+            if len(data['inputs'].get(self.loader_key(name), [cloud[:0]])[0])
+        ]
+
+    def loader_key(self, name: str) -> str:
+        """The input key of a model sensor's cloud (``points`` or ``points_<name>``)."""
+        return 'points' if name == self.loader.points_sensor else f'points_{name}'
 
     # ------------------------------------------------------------------ call
     @torch.no_grad()
     def __call__(
         self,
-        points: PointsInput,
+        points: Union[PointsInput, Mapping[str, PointsInput]],
         prompts: Union[str, Sequence[str], None] = None,
-        calib: Union[str, dict, None] = None,
+        calib: Union[str, dict, Mapping, None] = None,
         score_thr: float = 0.0,
         return_datasamples: bool = False,
         image: Union[str, os.PathLike, np.ndarray, None] = None,
@@ -449,13 +595,19 @@ class Talk2RadarInferencer:
         """Detect the objects each prompt refers to.
 
         Args:
-            points: A point ``.bin`` file of the config's sensor, or an (N, F) array.
+            points: A point ``.bin`` file of the config's sensor, or an (N, F) array. For a
+                multi-sensor config (:attr:`sensor_spec`), ``{sensor: file or array}`` keyed
+                by sensor folder (``radar_5frames``, ``lidar``) or the model's sensor name;
+                a sensor the test pipeline allows to be missing may be left out
+                (:mod:`~t2r_plugin.apis.multi_sensor_inputs`).
             prompts: One prompt or a list of K prompts; None for a text-blind detector
                 (:attr:`takes_prompts` False): one result, ``prompt`` None.
             calib: KITTI calibration file (or the dict of ``read_calib``) of the frame; when
                 given, results also hold KITTI camera-frame label lines. Needed by a test
                 pipeline with ``CameraFOVFilter`` (the VoD configs): it reaches every
-                transform as a dataset sample holds it (``images.CAM2``).
+                transform as a dataset sample holds it (``images.CAM2``). For a multi-sensor
+                config, ``{sensor: calibration}``: every given sensor's own, and the frame
+                sensor's whenever another sensor is given.
             score_thr: Boxes below this score are dropped.
             return_datasamples: Also return the raw ``Det3DDataSample`` of each prompt.
             image: The frame's camera image (file or (H, W, 3) array): only its size (px) is
@@ -463,34 +615,51 @@ class Talk2RadarInferencer:
                 without it, VoD's image size (1216 x 1936).
 
         Returns:
-            One dict per prompt: ``prompt``, ``bboxes_3d`` ((N, 7) sensor frame: x, y, z of
-            the bottom centre, l, w, h in m, yaw in rad), ``scores_3d`` (N,), ``labels_3d``
-            (N,), ``label_names`` (N,), and with ``calib`` ``kitti_lines`` (camera frame).
+            One dict per prompt: ``prompt``, ``bboxes_3d`` ((N, 7) sensor frame, the frame
+            sensor's for a multi-sensor config: x, y, z of the bottom centre, l, w, h in m,
+            yaw in rad), ``scores_3d`` (N,), ``labels_3d`` (N,), ``label_names`` (N,), with
+            ``calib`` ``kitti_lines`` (camera frame), and for a multi-sensor config
+            ``sensors_used``: the sensor folders whose points the answer used.
 
         Raises:
             ValueError: No prompt for a model that answers prompts; no ``calib`` for a
                 pipeline that needs it.
+            InvalidInputError: Points or calibrations that do not fit the config (naming the
+                sensor or the file).
         """
         score_thr = check_score_thr(score_thr)
         prompts = self.check_prompts(prompts)
-        if calib is None and self.needs_calibration:
+        multi = self.sensor_spec is not None
+        if not multi and calib is None and self.needs_calibration:
             raise ValueError(
                 f'the test pipeline of {self.cfg.filename or "the config"} has '
                 f"{', '.join(self.needs_calibration)}, which needs the frame's calibration: "
                 'give calib (t2r infer --calib FILE)'
             )
         shape = image_shape_of(image)
-        cloud = self.load_points(points)
-        matrices = self._calib_matrices(calib)
-        data = self._frame_data(cloud, matrices, shape)
-        if len(data['inputs']['points'][0]) == 0:
-            name = points if isinstance(points, (str, os.PathLike)) else '<points array>'
+        frame = self.read_frame(points, calib)
+        matrices = frame.matrices
+        if multi:
+            data = self._sensor_frame_data(frame, shape)
+            self._warn_missing(frame)
+        else:
+            data = self._frame_data(next(iter(frame.clouds.values())), matrices, shape)
+        clouds = [v[0] for k, v in data['inputs'].items() if k.startswith('points')]
+        if sum(len(c) for c in clouds) == 0:
+            total = sum(len(c) for c in frame.clouds.values())
+            if multi:
+                name = ', '.join(frame.clouds)
+            else:
+                name = points if isinstance(points, (str, os.PathLike)) else '<points array>'
             warnings.warn(
-                f"{name}: none of its {len(cloud)} points lies in the model's point range; "
+                f"{name}: none of its {total} points lies in the model's point range; "
                 f'no boxes for any prompt',
                 stacklevel=2,
             )
-            return [self._empty_result(p, matrices, return_datasamples) for p in prompts]
+            empty = [self._empty_result(p, matrices, return_datasamples) for p in prompts]
+            if multi:
+                empty = [dict(r, sensors_used=[]) for r in empty]
+            return empty
         if self.takes_prompts:
             samples = []  # in chunks: memory stays bounded, each prompt's answer is the same
             for start in range(0, len(prompts), self.prompt_batch):
@@ -503,10 +672,34 @@ class Talk2RadarInferencer:
                 s = sample.clone()
                 s.set_metainfo(dict(prompt=p or ''))
                 samples.append(s)
-        return [
+        results = [
             self._result(s, p, score_thr, matrices, return_datasamples, shape)
             for s, p in zip(samples, prompts)
         ]
+        if multi:
+            for res, sample in zip(results, samples):
+                res['sensors_used'] = self._sensors_used(sample, data)
+        return results
+
+    def _warn_missing(self, frame: SensorFrame) -> None:
+        """Warn about the sensors left out (a model trained without sensor dropout)."""
+        if not frame.missing:
+            return
+        dropout = self.cfg.model.get('sensor_dropout', 0.0)
+        if isinstance(dropout, Mapping):
+            trained = any(float(v) > 0 for v in dropout.values())
+        else:
+            trained = float(dropout or 0.0) > 0
+        note = (
+            'it was trained with sensor dropout'
+            if trained
+            else 'it was not trained with sensor dropout, so expect worse answers'
+        )
+        warnings.warn(
+            f'no points of {", ".join(frame.missing)}: the model answers with '
+            f'{", ".join(frame.clouds)} alone ({note})',
+            stacklevel=3,
+        )
 
     def _result(
         self,
@@ -566,25 +759,27 @@ class Talk2RadarInferencer:
 
     def visualize(
         self,
-        points: PointsInput,
+        points: Union[PointsInput, Mapping[str, PointsInput]],
         results: Sequence[Dict],
         out_files: Optional[Sequence[str]] = None,
         image: Union[str, os.PathLike, np.ndarray, None] = None,
-        calib: Union[str, dict, None] = None,
+        calib: Union[str, dict, Mapping, None] = None,
         label_top_k: int = 5,
         objects: Optional[Dict] = None,
     ) -> List[np.ndarray]:
         """Pictures of the results: the camera view beside the BEV, one per prompt.
 
         Args:
-            points: The frame's point file or (N, F) array (as given to the call).
+            points: The frame's point file or (N, F) array (as given to the call), or a
+                multi-sensor config's ``{sensor: file or array}``: radar points are coloured
+                by their compensated radial velocity, LiDAR points drawn small in grey.
             results: What the call returned (one dict per prompt); a result may add
                 ``gt_bboxes_3d`` / ``gt_labels_3d``: its ground truth (a prompt's referents).
             out_files: One PNG path per result (written atomically), or None.
             image: The frame's ``image_2`` (file or (H, W, 3) uint8 RGB); without it the
                 pictures are the BEV alone.
             calib: The frame's KITTI calibration (file or ``read_calib`` dict), needed with
-                ``image``.
+                ``image``; for a multi-sensor config ``{sensor: calibration}`` as in the call.
             label_top_k: Texts for the best ``label_top_k`` boxes of each prompt.
             objects: Other objects of the frame, drawn apart from the ground truth in every
                 picture (grey, dotted): ``bboxes_3d`` (J, 7) and ``labels_3d`` (J,), e.g. a
@@ -599,13 +794,19 @@ class Talk2RadarInferencer:
             raise ValueError('a camera picture needs the calibration of the frame (calib)')
         if out_files is not None and len(out_files) != len(results):
             raise ValueError(f'{len(out_files)} picture files for {len(results)} results')
-        cloud = self.load_points(points)
-        matrices = self._calib_matrices(calib) if image is not None else None
+        frame = self.read_frame(points, calib if self.sensor_spec or image is not None else None)
+        radar, lidar = picture_clouds(frame)
+        matrices = frame.matrices if image is not None else None
+        if image is not None and matrices is None:
+            raise ValueError(
+                'a camera picture needs the calibration of the frame sensor '
+                f'{self.sensor_spec.frame_sensor!r}'
+            )
         objects = objects or {}
         pictures = []
         for k, res in enumerate(results):
             scene = Scene(
-                cloud,
+                radar,
                 res['prompt'],
                 gt_boxes=res.get('gt_bboxes_3d'),
                 gt_labels=res.get('gt_labels_3d'),
@@ -618,6 +819,7 @@ class Talk2RadarInferencer:
                 image=image,
                 lidar2cam=None if matrices is None else matrices['lidar2cam'],
                 cam2img=None if matrices is None else matrices['cam2img'],
+                lidar_points=lidar,
             )
             out_file = None if out_files is None else out_files[k]
             pictures.append(render_scene(scene, label_top_k=label_top_k, out_file=out_file))
@@ -625,23 +827,33 @@ class Talk2RadarInferencer:
 
     def to_html(
         self,
-        points: PointsInput,
+        points: Union[PointsInput, Mapping[str, PointsInput]],
         results: Sequence[Dict],
         out_file: str,
         title: str = '',
         objects: Optional[Dict] = None,
+        calib: Optional[Mapping] = None,
     ) -> str:
         """Write the interactive 3D page of the results (one self-contained HTML file).
 
         Every prompt's boxes are a layer of their own (its referents too, when a result has
         ``gt_bboxes_3d``), and ``objects`` (as in :meth:`visualize`) one layer of the frame;
-        see :func:`t2r_plugin.visualization.write_html`. Returns ``out_file``.
+        see :func:`t2r_plugin.visualization.write_html`. A multi-sensor config takes
+        ``points`` and ``calib`` as the call does; its LiDAR points are a grey layer of their
+        own. Returns ``out_file``.
         """
         from t2r_plugin.visualization import write_html
 
-        cloud = self.load_points(points)
+        frame = self.read_frame(points, calib if self.sensor_spec is not None else None)
+        radar, lidar = picture_clouds(frame)
         return write_html(
-            out_file, cloud, results, class_names=self.class_names, title=title, objects=objects
+            out_file,
+            radar,
+            results,
+            class_names=self.class_names,
+            title=title,
+            objects=objects,
+            lidar_points=lidar,
         )
 
     def _name(self, label: int) -> str:
@@ -673,6 +885,36 @@ def _check_calib_dict(calib) -> dict:
             raise ValueError(f'calibration {key!r} is singular (its left 3x3 has no inverse)')
         calib = {**calib, key: value}
     return calib
+
+
+def picture_clouds(frame: SensorFrame) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """The clouds a picture draws: ``(points, lidar_points)`` of a frame.
+
+    A single-sensor frame's cloud is ``points`` whatever its sensor (coloured as it always
+    was: radar by velocity, LiDAR by height) and ``lidar_points`` is None. A multi-sensor
+    frame's radar clouds (7 columns) are ``points`` ((0, 7) when none was given) and its
+    LiDAR clouds ``lidar_points`` (None when none was given).
+    """
+    from t2r_plugin.io.vod_release import LIDAR_FEATURES, RADAR_FEATURES
+
+    clouds = list(frame.clouds.values())
+    if not frame.multi_sensor:
+        return clouds[0], None
+    radar = [c for c in clouds if c.shape[1] == len(RADAR_FEATURES)]
+    lidar = [c for c in clouds if c.shape[1] == len(LIDAR_FEATURES)]
+    points = np.concatenate(radar) if radar else np.zeros((0, len(RADAR_FEATURES)), np.float32)
+    return points, (np.concatenate(lidar) if lidar else None)
+
+
+def _transforms_of(pipeline) -> list:
+    """The transforms of a ``Compose``, those a ``MultiSensorAugment`` wraps included."""
+    flat = []
+    for t in pipeline.transforms:
+        flat.append(t)
+        inner = getattr(t, 'transforms', None)
+        if inner is not None and hasattr(inner, 'transforms'):
+            flat += _transforms_of(inner)
+    return flat
 
 
 def _default_names(num_features: int) -> Sequence[str]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from typing import List
+from typing import List, Tuple
 
 from t2r_plugin.cli.stack import load_stack
 
@@ -15,7 +15,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser('infer', help='answer prompts on one frame with a trained model')
     p.add_argument('config', help='model config file')
     p.add_argument('checkpoint', help='checkpoint (.pth)')
-    p.add_argument('--points', required=True, help="point file (.bin) of the config's sensor")
+    p.add_argument(
+        '--points',
+        required=True,
+        action='append',
+        metavar='[SENSOR=]FILE',
+        help="point file (.bin) of the config's sensor; for a multi-sensor config one "
+        '--points SENSOR=FILE per sensor (radar_5frames=R.bin --points lidar=L.bin); a sensor '
+        'its test pipeline allows to be missing may be left out',
+    )
     p.add_argument(
         '--prompt',
         action='append',
@@ -25,9 +33,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         '--calib',
+        action='append',
         default=None,
+        metavar='[SENSOR=]FILE',
         help="the frame's KITTI calib file: adds camera-frame labels; needed by configs whose "
-        'test pipeline keeps the camera field of view (CameraFOVFilter: configs/vod/)',
+        'test pipeline keeps the camera field of view (CameraFOVFilter: configs/vod/). For a '
+        "multi-sensor config one --calib SENSOR=FILE per sensor (each folder's own calib "
+        "file): every given sensor's, and the frame sensor's (the frame of the boxes, lidar "
+        'for the shipped configs) whenever another sensor is given',
     )
     p.add_argument(
         '--score-thr',
@@ -120,6 +133,7 @@ def _run(args: argparse.Namespace) -> int:
         read_points_for,
         takes_prompts,
     )
+    from t2r_plugin.apis.multi_sensor_inputs import multi_sensor_spec, read_sensor_frame
     from t2r_plugin.io.kitti import read_calib, read_label_file
     from t2r_plugin.io.outputs import check_output_file, output_group
 
@@ -136,8 +150,14 @@ def _run(args: argparse.Namespace) -> int:
         cfg.merge_from_dict(parse_cfg_options(args.cfg_options))
     if not prompts and takes_prompts(cfg):
         raise ValueError(f'{args.config}: its model answers prompts; give --prompt TEXT')
+    spec = multi_sensor_spec(cfg)
+    points, calib = sensor_arguments(args, cfg, spec)
+    # the calibration of the frame the boxes are in (the camera view, the label file's boxes)
+    frame_calib = calib if spec is None else calib.get(spec.frame_sensor)
     calibrated = needs_calibration(cfg)
-    if calibrated and not args.calib:
+    if spec is not None:
+        read_sensor_frame(spec, points, calib, bool(calibrated))  # every sensor rule, files
+    elif calibrated and not calib:
         raise ValueError(
             f'{args.config}: its test pipeline has {", ".join(calibrated)} (the camera field '
             "of view): give --calib FILE, the frame's KITTI calibration"
@@ -146,7 +166,7 @@ def _run(args: argparse.Namespace) -> int:
         for key, old in lower_score_thresholds(cfg.model, args.score_thr).items():
             print(f'{key}: {old} -> {args.score_thr} (--score-thr)')
     if args.labels:
-        if not args.calib:
+        if not frame_calib:
             raise ValueError(f'--labels {args.labels}: camera-frame labels need --calib')
         if not (args.show or args.html):
             raise ValueError(f'--labels {args.labels}: only --show and --html draw them')
@@ -154,9 +174,10 @@ def _run(args: argparse.Namespace) -> int:
 
         for obj in read_label_file(args.labels):  # as create-data, before the model runs
             check_class_name(obj.name, args.labels)
-    read_points_for(cfg, args.points)  # as the config's sensor and point loader read it
-    if args.calib:
-        read_calib(args.calib)
+    if spec is None:
+        read_points_for(cfg, points)  # as the config's sensor and point loader read it
+        if calib:
+            read_calib(calib)
     if not os.path.isfile(args.checkpoint):
         raise FileNotFoundError(f'checkpoint not found: {args.checkpoint}')
     if args.json:
@@ -170,7 +191,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.image:
         from t2r_plugin.visualization.camera import load_image
 
-        if not args.calib:
+        if not frame_calib:
             raise ValueError(f'--image {args.image}: the camera view needs --calib (P2, R0_rect, '
                              f'Tr_velo_to_cam of the frame)')  # fmt: skip
         image = load_image(args.image)
@@ -182,21 +203,59 @@ def _run(args: argparse.Namespace) -> int:
         prompt_batch=args.prompt_batch,
     )
     results = inferencer(
-        args.points,
+        points,
         prompts or None,
-        calib=args.calib,
+        calib=calib,
         score_thr=args.score_thr or 0.0,
         image=image,
     )
     for res in results:
         for line in box_table(res):
             print(line)
+    inputs = dict(points=points, calib=calib, frame_calib=frame_calib)
     with output_group():  # --json, --show and --html: all written, or none changed
-        _write_outputs(args, inferencer, results, pictures, image, prompts)
+        _write_outputs(args, inferencer, results, pictures, image, prompts, inputs)
     return 0
 
 
-def _write_outputs(args, inferencer, results, pictures, image, prompts) -> None:
+def sensor_arguments(args: argparse.Namespace, cfg, spec) -> Tuple[object, object]:
+    """``(points, calib)`` for the inferencer from the repeatable ``--points`` / ``--calib``.
+
+    A single-sensor config takes one ``--points FILE`` and at most one ``--calib FILE``
+    (``SENSOR=FILE`` naming its own sensor is accepted too); a multi-sensor config takes
+    ``SENSOR=FILE`` values, given as ``{sensor: file}`` dicts.
+
+    Raises:
+        InvalidInputError: A value that does not fit the config, naming it.
+    """
+    from t2r_plugin.apis.multi_sensor_inputs import split_sensor_args
+    from t2r_plugin.errors import InvalidInputError
+
+    if spec is not None:
+        return split_sensor_args(args.points, '--points'), split_sensor_args(
+            args.calib or [], '--calib'
+        )
+    sensor = cfg.get('sensor', 'radar_5frames')
+    values = []
+    for option, given in (('--points', args.points), ('--calib', args.calib or [])):
+        if len(given) > 1:
+            raise InvalidInputError(
+                f'{option} is given {len(given)} times but {args.config} reads one sensor '
+                f'({sensor}): give one {option} FILE'
+            )
+        value = given[0] if given else None
+        if value is not None and not os.path.exists(value) and '=' in value:
+            named, _, path = value.partition('=')
+            if named != sensor:
+                raise InvalidInputError(
+                    f'{option} {value}: {args.config} reads one sensor, {sensor}, not {named!r}'
+                )
+            value = path
+        values.append(value)
+    return values[0], values[1]
+
+
+def _write_outputs(args, inferencer, results, pictures, image, prompts, inputs) -> None:
     """Write what --json, --show and --html ask for (inside one output group)."""
     from t2r_plugin.apis.infer_options import ground_truth_boxes
     from t2r_plugin.io.outputs import atomic_write_json
@@ -204,9 +263,10 @@ def _write_outputs(args, inferencer, results, pictures, image, prompts) -> None:
     if args.json:
         atomic_write_json(args.json, results)
     drawn, objects = results, None
+    points, calib = inputs['points'], inputs['calib']
     if args.labels:
         classes = inferencer.class_names
-        boxes, labels, left_out = ground_truth_boxes(args.labels, args.calib, classes)
+        boxes, labels, left_out = ground_truth_boxes(args.labels, inputs['frame_calib'], classes)
         found = f'{len(boxes)} boxes from {args.labels} ({left_out} of other classes)'
         if prompts:  # a label file does not say which objects a prompt means
             print(f"the frame's objects: {found}")
@@ -214,15 +274,17 @@ def _write_outputs(args, inferencer, results, pictures, image, prompts) -> None:
         else:
             print(f'ground truth: {found}')
             drawn = [dict(r, gt_bboxes_3d=boxes, gt_labels_3d=labels) for r in results]
+    multi = isinstance(points, dict)
     if args.show:
-        inferencer.visualize(
-            args.points, drawn, pictures, image=image, calib=args.calib, objects=objects
-        )
+        inferencer.visualize(points, drawn, pictures, image=image, calib=calib, objects=objects)
         for out in pictures:
             print(f'picture: {out}')
     if args.html:
-        title = os.path.basename(args.points)
-        inferencer.to_html(args.points, drawn, args.html, title=title, objects=objects)
+        files = points.values() if multi else [points]
+        title = ' + '.join(os.path.basename(f) for f in files)
+        inferencer.to_html(
+            points, drawn, args.html, title=title, objects=objects, calib=calib if multi else None
+        )
         print(f'page: {args.html}')
 
 
@@ -244,6 +306,9 @@ def box_table(result: dict) -> List[str]:
     prompt = result['prompt']
     title = repr(prompt) if prompt is not None else '(no prompt)'
     lines = [f'{title}: {len(result["scores_3d"])} boxes']
+    if 'sensors_used' in result:  # a multi-sensor model
+        used = ', '.join(result['sensors_used']) or 'none (no point in range)'
+        lines.append(f'  sensors used: {used}')
     if result['scores_3d']:
         header = f'  {"class":<10} {"score":>6}  ' + ' '.join(f'{c:>7}' for c in BOX_COLUMNS)
         lines.append(header + '   (sensor frame: bottom centre x y z, size l w h in m, yaw rad)')

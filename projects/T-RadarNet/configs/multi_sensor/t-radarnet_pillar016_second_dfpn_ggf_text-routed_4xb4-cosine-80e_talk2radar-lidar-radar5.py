@@ -15,6 +15,9 @@
 _base_ = ['../t-radarnet_pillar016_second_dfpn_ggf_4xb4-cosine-80e_talk2radar-radar5.py']
 
 info_prefix = 'lidar-radar5/'
+# The sensor folder whose frame the boxes are in (create-data --reference-sensor; lidar is its
+# default): the inferencer (t2r infer --points SENSOR=FILE) moves every other sensor there.
+frame_sensor = 'lidar'
 point_cloud_range = _base_.point_cloud_range
 radar_features = _base_.point_features
 lidar_features = ['x', 'y', 'z', 'reflectance']
