@@ -271,3 +271,38 @@ def test_t2r_infer_single_sensor_points_still_take_a_plain_file(frame, checkpoin
     args = ['infer', cfg, checkpoint, '--prompt', 'a car', '--points', f'lidar={frame["points"]}']
     assert main(args) == 2
     assert 'reads one sensor, radar_5frames' in capsys.readouterr().err
+
+
+def test_t2r_infer_pictures_and_page_draw_both_clouds(
+    ms_config, ms_checkpoint, ms_frame, tmp_path, capsys
+):
+    from PIL import Image
+
+    show, page = tmp_path / 'answer.png', tmp_path / 'answer.html'
+    args = infer_args(ms_config, ms_checkpoint, ms_frame)
+    args += ['--image', ms_frame['image'], '--show', str(show), '--html', str(page)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert f'picture: {show}' in out and f'page: {page}' in out
+    with Image.open(show) as img:
+        assert img.size[0] > 2 * img.size[1]  # the camera view beside the BEV
+    text = page.read_text(encoding='utf-8')
+    lidar = np.fromfile(ms_frame['points']['lidar'], dtype=np.float32).reshape(-1, 4)
+    radar = np.fromfile(ms_frame['points']['radar_5frames'], dtype=np.float32).reshape(-1, 7)
+    assert f'LiDAR points ({len(lidar)})' in text and f'radar points ({len(radar)})' in text
+    fid = ms_frame['id']
+    assert f'{fid}.bin + {fid}.bin' in text  # the title names both files
+
+
+def test_visualize_a_frame_of_one_sensor(ms_inferencer, ms_frame):
+    points = {'lidar': ms_frame['points']['lidar']}
+    results, _ = quiet(ms_inferencer, points, PROMPTS[0])
+    (picture,) = ms_inferencer.visualize(points, results)
+    assert picture.ndim == 3 and picture.shape[1] < 1.3 * picture.shape[0]  # the BEV alone
+    with pytest.raises(ValueError, match="frame sensor 'lidar'"):
+        ms_inferencer.visualize(
+            {'radar_5frames': ms_frame['points']['radar_5frames']},
+            results,
+            image=ms_frame['image'],
+            calib={'radar_5frames': ms_frame['calib']['radar_5frames']},
+        )
