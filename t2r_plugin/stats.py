@@ -4,14 +4,17 @@
 converted splits: prompts, frames, referents (the objects a prompt refers to; ``DontCare``
 rows are not objects), referents per prompt, referents by class, the mean number of points
 inside a referent's box by class and sensor (every point-sensor folder of the root: Radar1,
-Radar3, Radar5, LiDAR), prompt length in words, prompt tags (motion / depth / velocity) and the
-most frequent words. :data:`PAPER` holds the paper's figures (Talk2Radar section "Dataset
-Statistics", the referent/point table and the dataset comparison) for the comparison that
-docs/data.md explains.
+Radar3, Radar5, LiDAR; on a multi-sensor conversion, ``create-data --sensors``, its sensors,
+each read as the conversion gives it), prompt length in words, prompt tags (motion / depth /
+velocity) and the most frequent words. :data:`PAPER` holds the paper's figures (Talk2Radar
+section "Dataset Statistics", the referent/point table and the dataset comparison) for the
+comparison that docs/data.md explains.
 
 A point is inside a referent when it lies in the KITTI camera box (bottom centre, l h w,
 rotation_y) after the frame's own ``lidar2cam`` of that sensor (boundaries included); nothing
 is re-expressed in another box convention, so the count is the same for every sensor frame.
+A sensor of a multi-sensor sample reaches the camera through the conversion's own frame
+change, ``lidar2cam_reference @ lidar2ref``, so the count also checks that transform.
 
 On VoD detection infos (``t2r create-data --no-prompts``, ``metainfo.dataset == 'VoD'``: one
 sample per frame, no prompts) the statistics that apply are given instead
@@ -278,13 +281,61 @@ def point_sensors(data_root: str, main: str) -> List[str]:
     return found
 
 
+def conversion_sensors(samples: Sequence[dict]) -> Optional[List[str]]:
+    """The sensor folders of a multi-sensor conversion (``create-data --sensors``), in order.
+
+    None when the samples are of one sensor (no ``sensors`` entry).
+    """
+    for sample in samples:
+        entries = sample.get('sensors')
+        if isinstance(entries, dict) and entries:
+            return [str(k) for k in entries]
+    return None
+
+
+def _sensor_entry(sample: dict, sensor: str) -> Optional[Tuple[str, np.ndarray]]:
+    """``(point path, lidar2ref)`` of ``sensor`` in a multi-sensor sample (None: not there).
+
+    Raises:
+        InvalidInputError: A ``lidar2ref`` that is not a finite rigid 4 x 4 matrix.
+    """
+    entries = sample.get('sensors')
+    entry = entries.get(sensor) if isinstance(entries, dict) else None
+    if not isinstance(entry, dict) or 'lidar_path' not in entry:
+        return None
+    matrix = np.asarray(entry.get('lidar2ref', np.nan), dtype=np.float64)
+    if matrix.shape != (4, 4) or not np.isfinite(matrix).all():
+        raise InvalidInputError(
+            f'frame {sample.get("frame_id")}: sensors.{sensor}.lidar2ref is not a finite 4 x 4 '
+            'matrix'
+        )
+    return str(entry['lidar_path']), matrix
+
+
 def _frame_points(
     data_root: str, sample: dict, sensor: str, main: str, cache: dict
 ) -> Optional[Tuple[np.ndarray, np.ndarray]]:
-    """(points in the camera frame, lidar2cam) of a sample's frame in ``sensor`` (None: absent)."""
+    """(points in the camera frame, lidar2cam) of a sample's frame in ``sensor`` (None: absent).
+
+    A sensor of a multi-sensor sample is read as the conversion gives it: its point file,
+    moved into the sample's reference frame with its ``lidar2ref``, then into the camera
+    with the sample's ``lidar2cam``. Any other sensor is read from its own folder with its
+    own calibration.
+    """
     from t2r_plugin.io.kitti import calib_to_matrices, read_calib
     from t2r_plugin.io.vod_release import read_points
 
+    ref_cam = np.asarray(sample['images']['CAM2']['lidar2cam'], dtype=np.float64)
+    entry = _sensor_entry(sample, sensor)
+    if entry is not None:
+        points_file = osp.join(data_root, entry[0])
+        if points_file in cache:
+            return cache[points_file]
+        points = read_points(points_file, _SENSOR_FEATURES[sensor], allow_empty=True)
+        lidar2cam = ref_cam @ entry[1]
+        cache.clear()
+        cache[points_file] = (_to_camera(points[:, :3], lidar2cam), lidar2cam)
+        return cache[points_file]
     points_file, calib_file = _point_file(
         data_root, sample['lidar_points']['lidar_path'], sensor, main
     )
@@ -294,7 +345,7 @@ def _frame_points(
         return None
     points = read_points(points_file, _SENSOR_FEATURES[sensor], allow_empty=True)
     if sensor == main:
-        lidar2cam = np.asarray(sample['images']['CAM2']['lidar2cam'], dtype=np.float64)
+        lidar2cam = ref_cam
     else:
         lidar2cam = calib_to_matrices(read_calib(calib_file))['lidar2cam']
     cache.clear()  # samples of one frame are adjacent: keep one frame per sensor
@@ -362,7 +413,10 @@ def dataset_statistics(
         return vod_statistics(splits, data_root, sensor, sensors, count_points)
     if not samples:
         raise InvalidInputError(f'{data_root}: the infos hold no prompt')
-    sensors = list(sensors) if sensors is not None else point_sensors(data_root, sensor)
+    converted = conversion_sensors(samples)
+    if sensors is None:
+        sensors = converted or point_sensors(data_root, sensor)
+    sensors = list(sensors)
     labelled = [s for s in samples if is_labelled(s)]
     per_prompt = [len(_referents(s)) for s in labelled]
     classes = Counter(inst['name'] for s in labelled for inst in _referents(s))
@@ -375,8 +429,11 @@ def dataset_statistics(
         if w.lower() not in STOP_WORDS and not w[0].isdigit()
     )
     total = sum(classes.values())
+    source = dict(data_root=data_root, sensor=sensor)
+    if converted:  # the boxes are in the reference (``sensor``) frame
+        source['sensors'] = converted
     stats = dict(
-        source=dict(data_root=data_root, sensor=sensor),
+        source=source,
         splits={
             name: dict(prompts=len(dl), frames=len({s['frame_id'] for s in dl}))
             for name, dl in splits.items()
@@ -424,7 +481,9 @@ def vod_statistics(
         ``points_per_object`` (``{sensor: {class: mean}}``).
     """
     samples = [s for data_list in splits.values() for s in data_list]
-    sensors = list(sensors) if sensors is not None else point_sensors(data_root, sensor)
+    if sensors is None:
+        sensors = conversion_sensors(samples) or point_sensors(data_root, sensor)
+    sensors = list(sensors)
     labelled = [s for s in samples if is_labelled(s)]
     per_frame = [len(_referents(s)) for s in labelled]
     classes = Counter(inst['name'] for s in labelled for inst in _referents(s))
@@ -525,9 +584,11 @@ def format_tables(stats: dict) -> str:
     if stats['source'].get('dataset') == 'VoD':
         return format_vod_tables(stats)
     paper = stats['paper']
-    lines = [
-        f'Talk2Radar statistics of {stats["source"]["data_root"]} ({stats["source"]["sensor"]})'
-    ]
+    src = stats['source']
+    what = src['sensor']
+    if src.get('sensors'):
+        what = f'{", ".join(src["sensors"])}; boxes in the {src["sensor"]} frame'
+    lines = [f'Talk2Radar statistics of {src["data_root"]} ({what})']
     split_text = ', '.join(
         f'{k} {v["prompts"]} prompts / {v["frames"]} frames' for k, v in stats['splits'].items()
     )

@@ -31,7 +31,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         nargs='+',
         choices=SENSORS,
         default=None,
-        help='sensor folders to count referent points in (default: every one present)',
+        help='sensor folders to count referent points in (default: every one present; for '
+        'infos of create-data --sensors, their sensors)',
     )
     p.add_argument(
         '--no-points',

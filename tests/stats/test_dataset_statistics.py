@@ -207,3 +207,34 @@ def test_mixed_info_kinds_are_refused(vod_set, synthetic_set):
 
     with pytest.raises(InvalidInputError, match='among'):
         samples_from_infos([synthetic_set.infos['train'], vod_set.infos['train']])
+
+
+def test_a_multi_sensor_conversion_counts_each_of_its_sensors(release_root, tmp_path, capsys):
+    from t2r_plugin.cli import main
+    from t2r_plugin.datasets.multi_sensor_converter import create_multi_sensor_info_files
+
+    sensors = ['radar_5frames', 'lidar']
+    written = create_multi_sensor_info_files(
+        release_root.root, sensors, str(tmp_path / 'infos'), log=lambda m: None
+    )
+    out = tmp_path / 'stats.json'
+    assert main(['stats', '--infos', written['train'], written['val'], '--json', str(out)]) == 0
+    assert '(radar_5frames, lidar; boxes in the lidar frame)' in capsys.readouterr().out
+    stats = json.loads(out.read_text())
+    rows = stats['points_per_referent']
+    assert list(rows) == sensors  # the conversion's sensors (the root holds five folders)
+    prompts = manifest_prompts(release_root.root)
+    labelled = labelled_frames(release_root)
+    for sensor, row in rows.items():  # each sensor in its own camera frame, by the hull test
+        sums, counts = hull_counts(release_root, sensor, prompts, labelled)
+        assert row['referents'] == sum(counts.values()) and row['prompts_without_frame'] == 0
+        for name, n in counts.items():
+            assert row['mean'][name] == pytest.approx(sums[name] / n, abs=0.006)
+    # the radar is counted through the conversion's own frame change: a wrong one shows
+    splits, data_root, sensor = samples_from_infos([written['train'], written['val']])
+    for data_list in splits.values():
+        for sample in data_list:
+            sample['sensors']['radar_5frames']['lidar2ref'][1][3] += 3.0  # 3 m off sideways
+    wrong = dataset_statistics(splits, data_root, sensor)['points_per_referent']
+    assert wrong['lidar'] == rows['lidar']
+    assert wrong['radar_5frames']['mean']['Car'] < 0.5 * rows['radar_5frames']['mean']['Car']
