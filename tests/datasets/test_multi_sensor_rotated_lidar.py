@@ -1,0 +1,195 @@
+"""A release whose LiDAR is turned against the radar: the frame change is a real rotation.
+
+The synthetic release's LiDAR frame is its radar frame moved to the roof (a translation only).
+Here the LiDAR folder of a copy is re-expressed in a frame turned by 12 degrees about its z
+axis and moved: every LiDAR point and that folder's ``Tr_velo_to_cam`` are rewritten so that
+the scene, the labels (camera frame) and the radar folder stay as they were. ``create-data
+--sensors radar_5frames,lidar`` must then give the radar points a rotating ``lidar2ref``, and
+the converted radar points must fall in the same boxes, in the LiDAR frame, as the raw radar
+points do in the camera frame, which is computed here without the converter, the loader or
+mmdet3d's boxes (camera box corners and a convex-hull test).
+"""
+
+import math
+import os
+import os.path as osp
+import shutil
+
+import numpy as np
+import pytest
+from mmdet3d.registry import DATASETS
+from mmengine.registry import init_default_scope
+from scipy.spatial import Delaunay
+
+import t2r_plugin  # noqa: F401  (registration)
+from t2r_plugin.datasets.multi_sensor_converter import create_multi_sensor_info_files
+from t2r_plugin.datasets.synthetic.scene import LIDAR_ORIGIN
+from t2r_plugin.io.geometry import camera_box_corners
+from t2r_plugin.io.kitti import read_calib, write_calib
+from t2r_plugin.io.safe_load import load_info_file
+from tests.datasets.box_geometry import inside
+
+YAW = math.radians(12.0)
+#: The new LiDAR frame: a point p of the synthetic LiDAR frame is R p + t in it.
+R = np.array([[math.cos(YAW), -math.sin(YAW), 0.0], [math.sin(YAW), math.cos(YAW), 0.0],
+              [0.0, 0.0, 1.0]])  # fmt: skip
+T = np.array([0.4, -0.7, 0.25])
+RADAR_FEATURES = ['x', 'y', 'z', 'RCS', 'v_r', 'v_r_compensated', 'time']
+
+
+def rigid(rotation, translation):
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = rotation, translation
+    return m
+
+
+def calib_matrix(path):
+    """R0_rect @ Tr_velo_to_cam (4 x 4) parsed from the calib file's text."""
+    rows = {}
+    for line in open(path):
+        if ':' in line:
+            key, values = line.split(':', 1)
+            rows[key.strip()] = np.array(values.split(), dtype=np.float64)
+    r0, tr = np.eye(4), np.eye(4)
+    r0[:3, :3] = rows['R0_rect'].reshape(3, 3)
+    tr[:3, :4] = rows['Tr_velo_to_cam'].reshape(3, 4)
+    return r0 @ tr
+
+
+@pytest.fixture(scope='module')
+def turned(release_root, tmp_path_factory):
+    """A copy of the release (radar_5frames and lidar) with the LiDAR frame turned, converted."""
+    root = tmp_path_factory.mktemp('turned') / 'talk2radar'
+    os.makedirs(root)
+    for name in os.listdir(release_root.root):
+        src = osp.join(release_root.root, name)
+        if osp.isfile(src):
+            shutil.copy(src, root / name)
+        elif name in ('ImageSets', 'radar_5frames', 'lidar'):
+            shutil.copytree(src, root / name)
+    new_from_old = rigid(R, T)
+    for part in ('training', 'testing'):
+        velodyne = root / 'lidar' / part / 'velodyne'
+        for name in sorted(os.listdir(velodyne)):
+            points = np.fromfile(velodyne / name, dtype=np.float32).reshape(-1, 4)
+            points[:, :3] = points[:, :3] @ R.T.astype(np.float32) + T.astype(np.float32)
+            points.tofile(velodyne / name)
+            calib_file = root / 'lidar' / part / 'calib' / (name[:-4] + '.txt')
+            calib = read_calib(calib_file)
+            tr = rigid(calib['Tr_velo_to_cam'][:, :3], calib['Tr_velo_to_cam'][:, 3])
+            tr = tr @ np.linalg.inv(new_from_old)  # the same camera point for the moved one
+            write_calib(calib_file, calib['P2'], calib['R0_rect'], tr[:3])
+    out = root / 'lidar-radar5'
+    create_multi_sensor_info_files(
+        str(root), ['radar_5frames', 'lidar'], str(out), log=lambda m: None
+    )
+    return root, out
+
+
+def test_the_radar_frame_change_is_the_rotation_built_here(turned):
+    _, out = turned
+    # radar -> synthetic LiDAR frame: p - LIDAR_ORIGIN; then into the turned frame
+    want = rigid(R, T) @ rigid(np.eye(3), -np.asarray(LIDAR_ORIGIN))
+    for split in ('train', 'val', 'test'):
+        data = load_info_file(out / f'talk2radar_infos_{split}.pkl')
+        for info in data['data_list']:
+            got = np.asarray(info['sensors']['radar_5frames']['lidar2ref'])
+            assert np.allclose(got, want, atol=1e-5)
+    angle = math.degrees(math.acos((np.trace(got[:3, :3]) - 1) / 2))
+    assert angle == pytest.approx(12.0, abs=1e-3)
+
+
+def lidar_frame_boxes(instances, lidar2cam):
+    """The instances' camera boxes in the sensor frame of ``lidar2cam``, computed here.
+
+    The bottom centre goes through ``inv(lidar2cam)``; the heading is the camera-frame heading
+    vector ``(cos ry, 0, -sin ry)`` turned into the sensor frame (its yaw follows the frame's
+    rotation); sizes l, w, h.
+    """
+    cam2lidar = np.linalg.inv(lidar2cam)
+    boxes = []
+    for inst in instances:
+        x, y, z, length, h, w, ry = inst['bbox_3d']
+        centre = cam2lidar[:3, :3] @ [x, y, z] + cam2lidar[:3, 3]
+        heading = cam2lidar[:3, :3] @ [math.cos(ry), 0.0, -math.sin(ry)]
+        boxes.append([*centre, length, w, h, math.atan2(heading[1], heading[0])])
+    return np.array(boxes).reshape(-1, 7)
+
+
+def camera_counts(root, fid, instances):
+    """Radar points per camera box: the raw file in its own calibration's camera frame."""
+    raw = np.fromfile(root / 'radar_5frames/training/velodyne' / f'{fid}.bin', np.float32)
+    raw = raw.reshape(-1, 7)[:, :3].astype(np.float64)
+    radar2cam = calib_matrix(root / 'radar_5frames/training/calib' / f'{fid}.txt')
+    cam = raw @ radar2cam[:3, :3].T + radar2cam[:3, 3]
+    counts = []
+    for inst in instances:
+        x, y, z, length, h, w, ry = inst['bbox_3d']
+        corners = camera_box_corners([[x, y, z]], [[length, h, w]], [ry])[0]
+        counts.append(int((Delaunay(corners).find_simplex(cam) >= 0).sum()))
+    return counts, raw
+
+
+@pytest.fixture(scope='module')
+def turned_dataset(turned):
+    init_default_scope('mmdet3d')
+    root, out = turned
+    sensors = dict(
+        lidar=dict(use_features=['x', 'y', 'z', 'reflectance']),
+        radar=dict(folder='radar_5frames', use_features=RADAR_FEATURES),
+    )
+    pipeline = [
+        dict(type='LoadMultiSensorPoints', sensors=sensors, points_sensor='lidar'),
+        dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True),
+        dict(
+            type='PackMultiSensorInputs',
+            keys=['points', 'points_radar', 'gt_bboxes_3d', 'gt_labels_3d'],
+        ),
+    ]
+    return DATASETS.build(
+        dict(
+            type='Talk2RadarDataset',
+            data_root=str(root),
+            ann_file=str(out / 'talk2radar_infos_train.pkl'),
+            pipeline=pipeline,
+        )
+    )
+
+
+def test_converted_radar_points_fall_in_the_same_boxes_as_in_the_camera_frame(
+    turned, turned_dataset
+):
+    root, _ = turned
+    ours, theirs, unmoved = [], [], []
+    for i in range(len(turned_dataset)):
+        info = turned_dataset.get_data_info(i)
+        radar = turned_dataset[i]['inputs']['points_radar'].numpy()
+        lidar2cam = calib_matrix(root / 'lidar/training/calib' / f'{info["frame_id"]}.txt')
+        boxes = lidar_frame_boxes(info['instances'], lidar2cam)
+        ours += inside(radar, boxes).sum(0).tolist()
+        counts, raw = camera_counts(root, info['frame_id'], info['instances'])
+        theirs += counts
+        unmoved += inside(raw, boxes).sum(0).tolist()  # the radar frame taken as the LiDAR's
+    ours, theirs = np.array(ours), np.array(theirs)
+    assert len(ours) == len(theirs) and theirs.sum() > 100
+    assert np.abs(ours - theirs).max() <= 1, (ours, theirs)  # a point on a face at most
+    assert np.abs(ours - theirs).sum() <= 0.02 * theirs.sum()
+    assert sum(unmoved) < 0.5 * theirs.sum()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason='known limit: the datasets convert camera boxes to the sensor frame with mmdet3d '
+    "convert_to's default correct_yaw=False, which ignores the yaw of the frame's rotation "
+    'against the camera (here 12 degrees); the evaluation converts back the same way',
+)
+def test_the_datasets_boxes_turn_with_the_frame(turned, turned_dataset):
+    root, _ = turned
+    for i in range(len(turned_dataset)):
+        info = turned_dataset.get_data_info(i)
+        boxes = turned_dataset[i]['data_samples'].gt_instances_3d.bboxes_3d.tensor.numpy()
+        lidar2cam = calib_matrix(root / 'lidar/training/calib' / f'{info["frame_id"]}.txt')
+        want = lidar_frame_boxes(info['instances'], lidar2cam)
+        assert np.allclose(boxes[:, :6], want[:, :6], atol=1e-3)
+        turn = (boxes[:, 6] - want[:, 6] + math.pi) % (2 * math.pi) - math.pi
+        assert np.abs(turn).max() < math.radians(0.1), np.degrees(turn)
