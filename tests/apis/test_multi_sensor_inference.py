@@ -306,3 +306,23 @@ def test_visualize_a_frame_of_one_sensor(ms_inferencer, ms_frame):
             image=ms_frame['image'],
             calib={'radar_5frames': ms_frame['calib']['radar_5frames']},
         )
+
+
+def test_early_fusion_reports_the_sensors_flagged_in_its_cloud(ms_frame):
+    """The early-fusion config: one flagged cloud, both sensors needed by its test pipeline."""
+    from t2r_plugin.apis import Talk2RadarInferencer
+    from t2r_plugin.testing import crop_point_cloud_range, load_config
+
+    cfg = load_config(REPO / SHIPPED.replace('text-routed', 'early-fusion'))
+    crop_point_cloud_range(cfg.model, CROP, fast_test=True)
+    cfg.model.pts_bbox_head.separate_head.dcn_config.type = 'DCNTorch'
+    inferencer = Talk2RadarInferencer(cfg)
+    out, _ = quiet(inferencer, ms_frame['points'], PROMPTS[0], calib=ms_frame['calib'])
+    assert out[0]['sensors_used'] == list(SENSORS)
+    radar = np.fromfile(ms_frame['points']['radar_5frames'], dtype=np.float32).reshape(-1, 7)
+    radar[:, 0] += 80.0  # out of range once moved: only the LiDAR is flagged in the cloud
+    points = dict(ms_frame['points'], radar_5frames=radar)
+    out, _ = quiet(inferencer, points, PROMPTS[0], calib=ms_frame['calib'])
+    assert out[0]['sensors_used'] == ['lidar']
+    with pytest.raises(InvalidInputError, match="no points of sensor 'radar_5frames'"):
+        inferencer({'lidar': ms_frame['points']['lidar']}, PROMPTS[0])
