@@ -3,7 +3,10 @@
 Follows mmdet3d's ``LidarDet3DInferencer`` conventions (built from a config and a checkpoint,
 called on a point file or array, returns plain Python results), but takes prompts and answers
 each one. Several prompts on one frame go through the model's multi-prompt path (the point
-branch runs once); a text-blind detector answers every prompt with the same boxes.
+branch runs once); a text-blind detector answers every prompt with the same boxes. A
+multi-sensor config (test pipeline starting with ``LoadMultiSensorPoints``) takes a cloud and a
+calibration per sensor (:mod:`~t2r_plugin.apis.multi_sensor_inputs`) and says which sensors
+each answer used.
 """
 
 from __future__ import annotations
@@ -357,6 +360,10 @@ class Talk2RadarInferencer:
         >>> inferencer = Talk2RadarInferencer('t_radarnet.py', 'epoch_80.pth')
         >>> results = inferencer('00042.bin', ['the car on the left', 'the cyclist ahead'])
         >>> results[0]['bboxes_3d']   # (N, 7) x, y, z, l, w, h, yaw in the sensor frame
+        >>> fused = Talk2RadarInferencer('t-radarnet_..._text-routed_...-lidar-radar5.py', 'x.pth')
+        >>> fused({'radar_5frames': 'R.bin', 'lidar': 'L.bin'}, 'the car moving away',
+        ...       calib={'radar_5frames': 'Rc.txt', 'lidar': 'Lc.txt'})[0]['sensors_used']
+        ['radar_5frames', 'lidar']
     """
 
     def __init__(
