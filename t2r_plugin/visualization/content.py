@@ -125,13 +125,15 @@ class Scene:
         draw_gt: bool = True,
         draw_pred: bool = True,
         image: Union[None, str, os.PathLike, np.ndarray] = None,
+        lidar_points: Optional[np.ndarray] = None,
     ) -> 'Scene':
         """The scene of an mmdet3d ``Det3DDataSample`` (what ``add_datasample`` is given).
 
         Ground truth comes from ``gt_instances_3d``, else (test pipelines pack no labels) from
         ``eval_ann_info``; predictions from ``pred_instances_3d``; the prompt, ``lidar2cam``
         and ``cam2img`` from the metainfo. ``image`` (the sample's ``img_path``, checked by
-        the caller) gives the camera view when the metainfo has both matrices.
+        the caller) gives the camera view when the metainfo has both matrices;
+        ``lidar_points`` is the second cloud of a multi-sensor sample.
         """
         gt_boxes = gt_labels = pred_boxes = pred_scores = pred_labels = None
         if draw_gt:
@@ -162,6 +164,7 @@ class Scene:
             image=image if with_camera else None,
             lidar2cam=meta['lidar2cam'] if with_camera else None,
             cam2img=meta['cam2img'] if with_camera else None,
+            lidar_points=lidar_points,
         )
 
 

@@ -19,6 +19,10 @@ Where the pictures go:
   ``<work_dir>/<timestamp>/vis_data/vis_image/<prompt_id>_<step>.png``);
 - ``--show``: a window per picture where a display is available; without one, a single log
   line says to use ``--show-dir`` and nothing else happens (no crash, no open3d).
+
+A multi-sensor sample whose metainfo holds its ``sensors`` entry (the multi-sensor configs'
+``meta_keys``) is drawn with every cloud in the reference frame: radar by velocity, LiDAR
+grey (:func:`sample_clouds`).
 """
 
 from __future__ import annotations
@@ -57,6 +61,31 @@ def why_no_window() -> Optional[str]:
     if backend in _FILE_BACKENDS:
         return f'matplotlib backend {backend!r} cannot open windows'
     return None
+
+
+def sample_clouds(sensors: dict, fallback: np.ndarray) -> tuple:
+    """``(points, lidar_points)`` of a multi-sensor sample for its picture.
+
+    Every sensor's file of the sample's ``sensors`` entry (``lidar_path``, ``num_pts_feats``,
+    ``lidar2ref``; the multi-sensor configs pack it as a meta key) is read and moved into the
+    reference frame as :class:`~t2r_plugin.datasets.transforms.multi_sensor.LoadMultiSensorPoints`
+    moves it; the 7-column (radar) clouds are ``points``, the 4-column (LiDAR) ones
+    ``lidar_points``. ``fallback`` (the hook's points) is kept when there is no radar cloud.
+    """
+    from mmengine.fileio import get
+
+    from t2r_plugin.datasets.transforms.multi_sensor import to_reference_frame
+
+    radar, lidar = [], []
+    for entry in sensors.values():
+        width = int(entry['num_pts_feats'])
+        cloud = np.frombuffer(get(entry['lidar_path']), dtype=np.float32).reshape(-1, width)
+        cloud = to_reference_frame(cloud, entry['lidar2ref'])
+        (radar if width == 7 else lidar if width == 4 else []).append(cloud)
+    points = np.concatenate(radar) if radar else fallback
+    if not radar and fallback is not None and fallback.shape[1] == 4:
+        points = np.zeros((0, 7), np.float32)  # the hook's cloud is the LiDAR drawn below
+    return points, (np.concatenate(lidar) if lidar else None)
 
 
 @VISUALIZERS.register_module()
@@ -113,8 +142,17 @@ class Talk2RadarVisualizer(Det3DLocalVisualizer):
                 'image', f'{image}: image file not found; the pictures show the BEV alone'
             )
             image = None
+        lidar_points = None
+        if isinstance(meta.get('sensors'), dict):  # a multi-sensor sample: every cloud
+            points, lidar_points = sample_clouds(meta['sensors'], points)
         scene = Scene.from_data_sample(
-            points, data_sample, classes, draw_gt, draw_pred, image=image or None
+            points,
+            data_sample,
+            classes,
+            draw_gt,
+            draw_pred,
+            image=image or None,
+            lidar_points=lidar_points,
         )
         return render_scene(
             scene,

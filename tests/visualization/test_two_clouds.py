@@ -104,3 +104,41 @@ def test_the_page_has_a_grey_lidar_layer_beside_the_radar_scale():
     assert radar_trace.marker.colorbar.title.text == 'v_r compensated (m/s)'
     without = scene_page(radar, [])
     assert [t.name for t in without.data][0] == 'points (80)'
+
+
+def test_validation_pictures_of_a_multi_sensor_sample_draw_both_clouds(release_root, tmp_path):
+    """The shipped text-routed config packs each sample's ``sensors``; the visualizer of
+    mmdet3d's hook then draws every cloud, not only the reference's file the hook reads."""
+    from mmdet3d.registry import DATASETS, VISUALIZERS
+    from mmdet3d.structures import Det3DDataSample
+    from mmengine.registry import DefaultScope
+
+    from t2r_plugin.datasets.multi_sensor_converter import create_multi_sensor_info_files
+    from t2r_plugin.testing import load_config
+    from tests import REPO
+
+    written = create_multi_sensor_info_files(
+        release_root.root, ['radar_5frames', 'lidar'], str(tmp_path), log=lambda m: None
+    )
+    cfg = load_config(
+        REPO / 'projects/T-RadarNet/configs/multi_sensor/'
+        't-radarnet_pillar016_second_dfpn_ggf_text-routed_4xb4-cosine-80e_talk2radar-lidar-radar5.py'
+    )
+    with DefaultScope.overwrite_default_scope('mmdet3d'):
+        dataset = DATASETS.build(
+            dict(cfg.test_dataloader.dataset, data_root=release_root.root, ann_file=written['val'])
+        )
+        vis = VISUALIZERS.build(dict(type='Talk2RadarVisualizer', name='t2r_two_clouds'))
+    vis.dataset_meta = dict(classes=('Pedestrian', 'Cyclist', 'Car'))
+    sample = dataset[0]['data_samples']
+    assert set(sample.metainfo['sensors']) == {'radar_5frames', 'lidar'}
+    # what Det3DVisualizationHook reads: the sample's own point file, the reference (LiDAR)
+    hook_points = np.fromfile(sample.lidar_path, np.float32).reshape(-1, sample.num_pts_feats)
+    plain = Det3DDataSample(metainfo={k: v for k, v in sample.metainfo.items() if k != 'sensors'})
+    both, one = vis.render(hook_points, sample), vis.render(hook_points, plain)
+    grey = rgb(LIDAR_COLOUR)
+
+    def count(picture):
+        return int((np.abs(picture.astype(float) - grey).sum(-1) < 30).sum())
+
+    assert count(both) > count(one) + 100  # the LiDAR drawn grey, the radar by velocity

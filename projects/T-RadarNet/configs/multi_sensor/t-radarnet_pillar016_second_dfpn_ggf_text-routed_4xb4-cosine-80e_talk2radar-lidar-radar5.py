@@ -31,7 +31,8 @@ load_points = dict(
     points_sensor='radar',
     backend_args=_base_.backend_args,
 )
-meta_keys = (*_base_.meta_keys, 'sensor_point_counts')
+# sensors: every cloud's file and frame change, for the pictures (Talk2RadarVisualizer)
+meta_keys = (*_base_.meta_keys, 'sensor_point_counts', 'sensors')
 point_keys = ['points', 'points_lidar']
 # The base's augmentations (prompt-aware flip, range filter, shuffle) on both clouds at once.
 joint = [
