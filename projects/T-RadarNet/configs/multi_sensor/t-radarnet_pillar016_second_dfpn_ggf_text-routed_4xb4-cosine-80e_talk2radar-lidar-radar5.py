@@ -15,6 +15,9 @@
 _base_ = ['../t-radarnet_pillar016_second_dfpn_ggf_4xb4-cosine-80e_talk2radar-radar5.py']
 
 info_prefix = 'lidar-radar5/'
+# The sensor folder whose frame the boxes are in (create-data --reference-sensor; lidar is its
+# default): the inferencer (t2r infer --points SENSOR=FILE) moves every other sensor there.
+frame_sensor = 'lidar'
 point_cloud_range = _base_.point_cloud_range
 radar_features = _base_.point_features
 lidar_features = ['x', 'y', 'z', 'reflectance']
@@ -28,7 +31,8 @@ load_points = dict(
     points_sensor='radar',
     backend_args=_base_.backend_args,
 )
-meta_keys = (*_base_.meta_keys, 'sensor_point_counts')
+# sensors: every cloud's file and frame change, for the pictures (Talk2RadarVisualizer)
+meta_keys = (*_base_.meta_keys, 'sensor_point_counts', 'sensors')
 point_keys = ['points', 'points_lidar']
 # The base's augmentations (prompt-aware flip, range filter, shuffle) on both clouds at once.
 joint = [
