@@ -87,8 +87,8 @@ def ground_truth_boxes(
         ``(boxes, labels, left_out)``: (M, 7) boxes x, y, z (bottom centre), l, w, h (m), yaw
         (rad) in the sensor frame, their class indices, and how many objects were left out.
     """
-    from mmdet3d.structures import Box3DMode, CameraInstance3DBoxes
-
+    from t2r_plugin.errors import InvalidInputError
+    from t2r_plugin.io.geometry import camera_to_sensor_boxes
     from t2r_plugin.io.kitti import calib_to_matrices, read_calib, read_label_file
     from t2r_plugin.io.vod_release import check_class_name
 
@@ -98,10 +98,12 @@ def ground_truth_boxes(
     raw = read_calib(calib) if isinstance(calib, (str, os.PathLike)) else calib
     lidar2cam = calib_to_matrices(raw)['lidar2cam']
     kept = [o for o in objects if o.name in class_names]
-    camera = CameraInstance3DBoxes(
-        np.array([o.bbox_3d for o in kept], dtype=np.float32).reshape(-1, 7)
-    )
+    camera = np.array([o.bbox_3d for o in kept], dtype=np.float32).reshape(-1, 7)
     # the dataset's conversion (Talk2RadarDataset.parse_ann_info): camera -> point sensor
-    boxes = camera.convert_to(Box3DMode.LIDAR, np.linalg.inv(lidar2cam))
+    try:
+        boxes = camera_to_sensor_boxes(camera, lidar2cam).astype(np.float32)
+    except ValueError as err:
+        where = calib if isinstance(calib, (str, os.PathLike)) else f'calibration of {label_file}'
+        raise InvalidInputError(f'{where}: {err}') from None
     labels = [list(class_names).index(o.name) for o in kept]
-    return boxes.tensor[:, :7].tolist(), labels, len(objects) - len(kept)
+    return boxes.tolist(), labels, len(objects) - len(kept)

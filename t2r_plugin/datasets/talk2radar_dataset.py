@@ -21,9 +21,10 @@ class Talk2RadarDataset(VoDDataset):
 
     Each item is one prompt of one frame; its ground truth are the objects the prompt refers
     to. Boxes are stored in the rectified camera frame and converted here to the point-sensor
-    (radar or LiDAR) frame with the frame's own ``lidar2cam``. Labels are recomputed from the
-    class strings against ``metainfo['classes']``, so the same info file serves any class
-    set; other classes are dropped from the ground truth.
+    (radar or LiDAR) frame with the frame's own ``lidar2cam``
+    (:func:`t2r_plugin.io.geometry.camera_to_sensor_boxes`: the yaw turns with the frame).
+    Labels are recomputed from the class strings against ``metainfo['classes']``, so the same
+    info file serves any class set; other classes are dropped from the ground truth.
 
     Per sample the pipeline input holds, besides mmdet3d's usual keys, ``prompt`` (str),
     ``prompt_id`` (``'<frame>_<k>'``), ``prompt_tags`` (list of motion / depth / velocity),

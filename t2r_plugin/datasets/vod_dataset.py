@@ -17,10 +17,11 @@ from typing import Callable, List, Optional, Sequence, Tuple, Union
 import numpy as np
 from mmdet3d.datasets import Det3DDataset
 from mmdet3d.registry import DATASETS
-from mmdet3d.structures import Box3DMode, CameraInstance3DBoxes
+from mmdet3d.structures import Box3DMode, CameraInstance3DBoxes, LiDARInstance3DBoxes
 from mmengine.logging import print_log
 
 from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.io.geometry import camera_to_sensor_boxes
 from t2r_plugin.io.safe_load import (
     VOD_ID_KEYS,
     VOD_REQUIRED_KEYS,
@@ -36,9 +37,10 @@ class VoDDataset(Det3DDataset):
 
     Each item is one frame; its ground truth are the frame's ``label_2`` objects of the
     configured classes. Boxes are stored in the rectified camera frame and converted here to
-    the point-sensor (radar or LiDAR) frame with the frame's own ``lidar2cam``. Labels are
-    recomputed from the class strings against ``metainfo['classes']``, so the same info file
-    serves any class set: the three VoD benchmark classes by default, e.g.
+    the point-sensor (radar or LiDAR) frame with the frame's own ``lidar2cam``
+    (:func:`t2r_plugin.io.geometry.camera_to_sensor_boxes`: the yaw turns with the frame).
+    Labels are recomputed from the class strings against ``metainfo['classes']``, so the same
+    info file serves any class set: the three VoD benchmark classes by default, e.g.
     ``metainfo=dict(classes=['Car', 'Pedestrian', 'Cyclist', 'bicycle'])`` for more. Objects of
     other classes stay in the info (label -1, for ``VoDMetric``, which treats them as the
     official evaluation does) and are left out of the training targets.
@@ -218,8 +220,16 @@ class VoDDataset(Det3DDataset):
         bboxes_2d = np.array([inst['bbox'] for inst in instances], dtype=np.float32).reshape(-1, 4)
         gt_bboxes_3d = CameraInstance3DBoxes(boxes[keep])
         if self.box_mode_3d != Box3DMode.CAM:
-            cam2lidar = np.linalg.inv(np.asarray(info['images'][self.default_cam_key]['lidar2cam']))
-            gt_bboxes_3d = gt_bboxes_3d.convert_to(self.box_mode_3d, cam2lidar)
+            lidar2cam = np.asarray(info['images'][self.default_cam_key]['lidar2cam'])
+            try:  # the yaw turns with the calibration (mmdet3d's default convert_to ignores it)
+                sensor = camera_to_sensor_boxes(boxes[keep], lidar2cam)
+            except ValueError as err:
+                raise InvalidInputError(
+                    f'{self.ann_file}: frame {info.get("frame_id")}: {err}'
+                ) from None
+            gt_bboxes_3d = LiDARInstance3DBoxes(sensor.astype(np.float32))
+            if self.box_mode_3d != Box3DMode.LIDAR:  # e.g. depth: an axis swap about z
+                gt_bboxes_3d = gt_bboxes_3d.convert_to(self.box_mode_3d)
         for label in labels[keep]:
             self.num_ins_per_cat[label] += 1
         return dict(

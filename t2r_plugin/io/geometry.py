@@ -1,11 +1,13 @@
-"""Camera geometry of KITTI boxes (numpy only): angles, corners, projection, clipping.
+"""Camera geometry of KITTI boxes (numpy only): angles, corners, frames, projection, clipping.
 
 Shared by the writers of image boxes (conversion, inference output, the synthetic writer):
 :func:`wrap_angle`, :func:`observation_angle`, :func:`camera_box_corners` and
 :func:`image_boxes` (projection with P2, near-plane clipping, clipping to the image); and
 :func:`project_segments` (box edges cut at the near plane) for the camera pictures of
-:mod:`t2r_plugin.visualization`. Coordinates are KITTI's rectified camera frame (x right,
-y down, z forward, metres); P2 is the 3x4 (or 4x4) projection matrix.
+:mod:`t2r_plugin.visualization`. :func:`camera_to_sensor_boxes` and
+:func:`sensor_to_camera_boxes` are the one camera <-> point-sensor box conversion of the
+datasets, the evaluation and the inferencer. Coordinates are KITTI's rectified camera frame
+(x right, y down, z forward, metres); P2 is the 3x4 (or 4x4) projection matrix.
 """
 
 from __future__ import annotations
@@ -58,6 +60,126 @@ def camera_box_corners(
     x = cos * local[..., 0] + sin * local[..., 2]
     z = -sin * local[..., 0] + cos * local[..., 2]
     return np.stack([x, local[..., 1], z], axis=-1) + loc[:, None, :]
+
+
+def _upright_rotation(lidar2cam: np.ndarray) -> np.ndarray:
+    """The 3x3 part of ``lidar2cam``, checked to map the sensor's up (z) near the camera's -y.
+
+    A yaw is a turn about the vertical: between frames whose vertical axes are far apart (an
+    identity or transposed ``Tr_velo_to_cam``) it has no meaning, and converting would give a
+    silently wrong number.
+    """
+    rot = np.asarray(lidar2cam, dtype=np.float64)[:3, :3]
+    up = rot @ np.array([0.0, 0.0, 1.0])  # the sensor's z axis in the camera frame
+    if not -up[1] >= math.cos(math.radians(45.0)) * np.linalg.norm(up):
+        raise ValueError(
+            f'lidar2cam rotation {rot.round(4).tolist()} does not map the sensor z axis (up) '
+            f'within 45 degrees of the camera -y axis: not a camera / point-sensor calibration'
+        )
+    return rot
+
+
+def sensor_to_camera_yaw(yaw, lidar2cam: np.ndarray) -> np.ndarray:
+    """Camera ``rotation_y`` (rad) of sensor-frame headings ``yaw`` (rad, about the sensor z).
+
+    The heading vector ``(cos yaw, sin yaw, 0)`` is turned into the camera frame and its
+    direction in the camera's ground plane (x, z) is the camera heading
+    ``(cos ry, 0, -sin ry)``; so the yaw follows every rotation of the frames against each
+    other, their turn about the vertical axis included. For frames that differ by a turn about
+    the vertical only this is mmdet3d's ``convert_to(..., correct_yaw=True)``; it is also how
+    the synthetic generator writes its labels. :func:`camera_to_sensor_yaw` is its exact
+    inverse.
+
+    Args:
+        yaw: (N,) yaws in the sensor frame (rad).
+        lidar2cam: (4, 4) or (3, 4) sensor -> rectified camera; only its 3x3 part is used.
+
+    Returns:
+        (N,) ``rotation_y`` (rad) in [-pi, pi), float64.
+
+    Raises:
+        ValueError: As :func:`camera_to_sensor_yaw`.
+    """
+    rot = _upright_rotation(lidar2cam)
+    yaw = np.asarray(yaw, dtype=np.float64).reshape(-1)
+    heading = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1) @ rot.T
+    return wrap_angle(np.arctan2(-heading[:, 2], heading[:, 0]))
+
+
+def camera_to_sensor_yaw(rotation_y, lidar2cam: np.ndarray) -> np.ndarray:
+    """Sensor-frame yaws (rad) of camera ``rotation_y``: inverse of :func:`sensor_to_camera_yaw`.
+
+    The sensor heading is the horizontal direction of the sensor frame that lies in the
+    camera's vertical plane through the camera heading ``d = (cos ry, 0, -sin ry)``: it is
+    perpendicular to ``R^T n`` with ``n = d x y_cam = (sin ry, 0, cos ry)`` the plane's normal
+    and ``R`` the rotation of ``lidar2cam`` (the transpose, not the inverse, keeps this the
+    exact inverse for a calibration that is not quite orthonormal), and points along ``d``.
+    When the frames differ by a turn about the vertical only, this is turning ``d`` into the
+    sensor frame (mmdet3d's ``correct_yaw=True``); with a tilt the two differ by the square of
+    the tilt (about 1e-4 rad at 1 degree), and only this one round-trips.
+
+    Args:
+        rotation_y: (N,) yaws about the camera y axis (rad).
+        lidar2cam: (4, 4) or (3, 4) sensor -> rectified camera; only its 3x3 part is used.
+
+    Returns:
+        (N,) sensor-frame yaws (rad) in [-pi, pi), float64.
+
+    Raises:
+        ValueError: If the calibration's vertical axes are not within 45 degrees of each
+            other (the camera's y axis must point down in the sensor frame).
+    """
+    rot = _upright_rotation(lidar2cam)
+    ry = np.asarray(rotation_y, dtype=np.float64).reshape(-1)
+    zero = np.zeros_like(ry)
+    normal = np.stack([np.sin(ry), zero, np.cos(ry)], axis=1) @ rot  # (R^T n)^T
+    heading = np.stack([-normal[:, 1], normal[:, 0], zero], axis=1)  # z x (R^T n)
+    forward = np.stack([np.cos(ry), zero, -np.sin(ry)], axis=1) @ rot  # d in the sensor frame
+    flip = (heading * forward).sum(axis=1) < 0
+    heading[flip] *= -1.0
+    return wrap_angle(np.arctan2(heading[:, 1], heading[:, 0]))
+
+
+def camera_to_sensor_boxes(boxes_cam: np.ndarray, lidar2cam: np.ndarray) -> np.ndarray:
+    """KITTI camera boxes in the point-sensor frame (mmdet3d's LiDAR box layout).
+
+    The bottom centre goes through ``inv(lidar2cam)``, the sizes are reordered and the yaw is
+    :func:`camera_to_sensor_yaw`, so the boxes turn with the frame (mmdet3d's default
+    ``convert_to`` takes the yaw as ``-ry - pi/2`` whatever the calibration's rotation).
+    :func:`sensor_to_camera_boxes` is the exact inverse.
+
+    Args:
+        boxes_cam: (N, 7) ``x, y, z, l, h, w, rotation_y``: bottom centre in the rectified
+            camera frame (m), sizes (m), yaw about the camera y axis (rad).
+        lidar2cam: (4, 4) sensor -> rectified camera.
+
+    Returns:
+        (N, 7) float64 ``x, y, z, l, w, h, yaw``: bottom centre in the sensor frame (m), sizes
+        (m), yaw about the sensor z axis (rad).
+    """
+    boxes = np.asarray(boxes_cam, dtype=np.float64).reshape(-1, 7)
+    cam2lidar = np.linalg.inv(np.asarray(lidar2cam, dtype=np.float64))
+    centre = boxes[:, :3] @ cam2lidar[:3, :3].T + cam2lidar[:3, 3]
+    yaw = camera_to_sensor_yaw(boxes[:, 6], lidar2cam)
+    return np.concatenate([centre, boxes[:, [3, 5, 4]], yaw[:, None]], axis=1)
+
+
+def sensor_to_camera_boxes(boxes: np.ndarray, lidar2cam: np.ndarray) -> np.ndarray:
+    """Point-sensor boxes as KITTI camera boxes, the exact inverse of camera_to_sensor_boxes.
+
+    Args:
+        boxes: (N, 7) ``x, y, z, l, w, h, yaw``: bottom centre in the sensor frame (m), sizes
+            (m), yaw about the sensor z axis (rad).
+        lidar2cam: (4, 4) sensor -> rectified camera.
+
+    Returns:
+        (N, 7) float64 ``x, y, z, l, h, w, rotation_y`` in the rectified camera frame.
+    """
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
+    rt = np.asarray(lidar2cam, dtype=np.float64)
+    centre = boxes[:, :3] @ rt[:3, :3].T + rt[:3, 3]
+    ry = sensor_to_camera_yaw(boxes[:, 6], rt)
+    return np.concatenate([centre, boxes[:, [3, 5, 4]], ry[:, None]], axis=1)
 
 
 def project_points(points: np.ndarray, P2: np.ndarray) -> np.ndarray:  # noqa: N803

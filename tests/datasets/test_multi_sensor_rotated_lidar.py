@@ -15,10 +15,15 @@ import os
 import os.path as osp
 import shutil
 
+import mmengine
 import numpy as np
 import pytest
-from mmdet3d.registry import DATASETS
+import torch
+from mmdet3d.registry import DATASETS, METRICS
+from mmdet3d.structures import Det3DDataSample, LiDARInstance3DBoxes
+from mmengine.evaluator import Evaluator
 from mmengine.registry import init_default_scope
+from mmengine.structures import InstanceData
 from scipy.spatial import Delaunay
 
 import t2r_plugin  # noqa: F401  (registration)
@@ -35,6 +40,7 @@ R = np.array([[math.cos(YAW), -math.sin(YAW), 0.0], [math.sin(YAW), math.cos(YAW
               [0.0, 0.0, 1.0]])  # fmt: skip
 T = np.array([0.4, -0.7, 0.25])
 RADAR_FEATURES = ['x', 'y', 'z', 'RCS', 'v_r', 'v_r_compensated', 'time']
+CLASSES = ['Pedestrian', 'Cyclist', 'Car']
 
 
 def rigid(rotation, translation):
@@ -177,12 +183,6 @@ def test_converted_radar_points_fall_in_the_same_boxes_as_in_the_camera_frame(
     assert sum(unmoved) < 0.5 * theirs.sum()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='known limit: the datasets convert camera boxes to the sensor frame with mmdet3d '
-    "convert_to's default correct_yaw=False, which ignores the yaw of the frame's rotation "
-    'against the camera (here 12 degrees); the evaluation converts back the same way',
-)
 def test_the_datasets_boxes_turn_with_the_frame(turned, turned_dataset):
     root, _ = turned
     for i in range(len(turned_dataset)):
@@ -193,3 +193,66 @@ def test_the_datasets_boxes_turn_with_the_frame(turned, turned_dataset):
         assert np.allclose(boxes[:, :6], want[:, :6], atol=1e-3)
         turn = (boxes[:, 6] - want[:, 6] + math.pi) % (2 * math.pi) - math.pi
         assert np.abs(turn).max() < math.radians(0.1), np.degrees(turn)
+
+
+def test_perfect_predictions_in_the_turned_frame_score_100(turned, tmp_path):
+    """Boxes put in the LiDAR frame by the heading computed here score 100 everywhere.
+
+    The predictions are the labels' boxes turned into the LiDAR frame by
+    :func:`lidar_frame_boxes` (not by the plugin's conversion); the metric converts them back to
+    the camera with the sample's calibration. A yaw that ignored the frame's 12 degree turn
+    would leave every written ``rotation_y`` off by that angle and AOS below 99. The devkit
+    samples precision at one recall level per true positive (41 levels), so a class scores 100
+    only from 41 objects on: the train and val samples are evaluated four times over (as
+    distinct samples), which changes nothing else.
+    """
+    init_default_scope('mmdet3d')
+    root, out = turned
+    data = load_info_file(out / 'talk2radar_infos_train.pkl')
+    originals = data['data_list'] + load_info_file(out / 'talk2radar_infos_val.pkl')['data_list']
+    data['data_list'] = [
+        dict(info, sample_idx=k * len(originals) + i)
+        for k in range(4)
+        for i, info in enumerate(originals)
+    ]
+    ann = tmp_path / 'infos.pkl'
+    mmengine.dump(data, ann)
+    pred_dir = tmp_path / 'pred'
+    metric = dict(
+        type='Talk2RadarMetric',
+        ann_file=str(ann),
+        pred_label_dir=str(pred_dir),
+        label_file_names='sample_idx',
+        breakdowns=(),
+    )
+    evaluator = Evaluator(METRICS.build(metric))
+    evaluator.dataset_meta = dict(classes=CLASSES)
+    samples, want_ry = [], {}
+    for info in data['data_list']:
+        kept = [inst for inst in info['instances'] if inst['name'] in CLASSES]
+        lidar2cam = calib_matrix(root / 'lidar/training/calib' / f'{info["frame_id"]}.txt')
+        boxes = lidar_frame_boxes(kept, lidar2cam)
+        sample = Det3DDataSample(metainfo=dict(sample_idx=info['sample_idx']))
+        sample.pred_instances_3d = InstanceData(
+            bboxes_3d=LiDARInstance3DBoxes(torch.tensor(boxes, dtype=torch.float32)),
+            labels_3d=torch.tensor([CLASSES.index(inst['name']) for inst in kept]),
+            scores_3d=torch.linspace(0.9, 0.5, len(kept)),
+        )
+        samples.append(sample)
+        want_ry[info['sample_idx']] = [inst['bbox_3d'][6] for inst in kept]
+    evaluator.process(data_samples=samples)
+    res = evaluator.evaluate(len(samples))
+    for cls in CLASSES:
+        assert res[f'Talk2Radar/EAA/{cls}_num_gt'] >= 41, cls
+        for fig in ('3d_R11', 'bev_R11', 'aos_R11', '3d_R40', 'bev_R40', 'aos_R40'):
+            got = res[f'Talk2Radar/EAA/{cls}_{fig}']
+            assert got == pytest.approx(100.0, abs=1e-3), (cls, fig, got)
+    # the written camera labels carry the labels' rotation_y (to the label files' 4 decimals)
+    turn = []
+    for idx, want in want_ry.items():
+        lines = open(pred_dir / f'{idx}.txt').read().split('\n')
+        got = [float(line.split()[14]) for line in lines if line.strip()]
+        turn += [
+            (g - w + math.pi) % (2 * math.pi) - math.pi for g, w in zip(got, want, strict=True)
+        ]
+    assert len(turn) > 100 and np.abs(turn).max() < 1e-3, np.degrees(np.abs(turn).max())

@@ -50,10 +50,11 @@ def test_boxes_are_the_scene_objects_in_the_sensor_frame(vod_set):
         assert len(boxes) == len(frame.objects)  # every object of the frame
         for box, label, obj in zip(boxes, gt['gt_labels_3d'], frame.objects, strict=True):
             assert ds.metainfo['classes'][label] == obj.category
-            # label files keep 2 decimals of the camera-frame geometry
-            np.testing.assert_allclose(box[:3], obj.center, atol=0.02)
-            np.testing.assert_allclose(box[3:6], obj.size, atol=0.01)
-            assert abs(math.remainder(box[6] - obj.heading, 2 * math.pi)) < 0.01
+            # label files keep 4 decimals of the camera-frame geometry; the yaw turns with the
+            # calibration's ~0.5 degree mount rotation (a yaw that ignored it is 0.009 rad off)
+            np.testing.assert_allclose(box[:3], obj.center, atol=1e-3)
+            np.testing.assert_allclose(box[3:6], obj.size, atol=1e-3)
+            assert abs(math.remainder(box[6] - obj.heading, 2 * math.pi)) < 1e-3
             checked += 1
     assert checked > 20
 
@@ -151,3 +152,18 @@ def test_talk2radar_dataset_is_the_same_reader_with_prompts(vod_set, synthetic_s
             assert (vod_boxes[info['frame_id']] - box).abs().max(dim=1).values.min() < 1e-5
             referents += 1
     assert referents > 0
+
+
+def test_a_calibration_that_is_not_upright_is_refused_naming_the_file(vod_set, tmp_path):
+    """A yaw between frames whose vertical axes disagree has no meaning: refused, not guessed."""
+    import mmengine
+
+    from t2r_plugin.io.safe_load import load_info_file
+
+    data = load_info_file(vod_set.infos['train'])
+    data['data_list'][1]['images']['CAM2']['lidar2cam'] = np.eye(4).tolist()
+    bad = tmp_path / 'bad_infos.pkl'
+    mmengine.dump(data, bad)
+    frame = data['data_list'][1]['frame_id']
+    with pytest.raises(InvalidInputError, match=rf'bad_infos.pkl: frame {frame}: lidar2cam .*up'):
+        build(str(bad), test_mode=True)

@@ -7,7 +7,6 @@ import numpy as np
 import torch
 from mmdet3d.registry import METRICS
 from mmdet3d.structures import (
-    Box3DMode,
     CameraInstance3DBoxes,
     Det3DDataSample,
     LiDARInstance3DBoxes,
@@ -17,6 +16,7 @@ from mmengine.evaluator import Evaluator
 from mmengine.structures import InstanceData
 
 from t2r_plugin.datasets.prompt_tags import infer_prompt_tags
+from t2r_plugin.io.geometry import camera_to_sensor_boxes
 
 CLASSES = ['Pedestrian', 'Cyclist', 'Car']
 DIMS = {'Car': (4.2, 1.6, 1.8), 'Pedestrian': (0.7, 1.7, 0.6), 'Cyclist': (1.8, 1.7, 0.6)}
@@ -126,15 +126,10 @@ def make_infos(path, num_frames=48, prompts_per_frame=1, seed=0):
                 boxes.append([rng.uniform(-8, 8), 1.6, rng.uniform(4, 40), 4.0, 1.5, 1.8, 0.0])
                 scores.append(rng.random())
                 labels.append(2)
-            cam = CameraInstance3DBoxes(
-                torch.tensor(np.array(boxes).reshape(-1, 7), dtype=torch.float32)
-            )
-            lidar = cam.convert_to(
-                Box3DMode.LIDAR, torch.tensor(np.linalg.inv(rt), dtype=torch.float32)
-            )
+            lidar = camera_to_sensor_boxes(np.array(boxes).reshape(-1, 7), rt)  # the datasets'
             sample = Det3DDataSample(metainfo=dict(sample_idx=idx))
             sample.pred_instances_3d = InstanceData(
-                bboxes_3d=LiDARInstance3DBoxes(lidar.tensor),
+                bboxes_3d=LiDARInstance3DBoxes(torch.tensor(lidar, dtype=torch.float32)),
                 labels_3d=torch.tensor(labels),
                 scores_3d=torch.tensor(scores, dtype=torch.float32),
             )

@@ -46,11 +46,16 @@ def test_predictions_follow_mmdet3d_conversion_and_projection():
     anno = predictions_to_annotation(
         boxes, torch.tensor([0.8, 0.3]), torch.tensor([2, 0]), CLASSES, rt, P2, SIZE
     )
-    cam = boxes.convert_to(Box3DMode.CAM, torch.tensor(rt, dtype=torch.float32))
+    # the calibration only turns about the vertical: mmdet3d's correct_yaw=True is then exact
+    cam = boxes.convert_to(Box3DMode.CAM, torch.tensor(rt, dtype=torch.float32), correct_yaw=True)
     ref = cam.tensor.numpy()
     np.testing.assert_allclose(anno['location'], ref[:, :3], atol=1e-5)
     np.testing.assert_allclose(anno['dimensions'], ref[:, 3:6], atol=1e-5)
     np.testing.assert_allclose(np.cos(anno['rotation_y'] - ref[:, 6]), 1.0, atol=1e-6)
+    # and the yaw carries the calibration's 0.02 rad turn (the default convert_to drops it)
+    plain = boxes.convert_to(Box3DMode.CAM, torch.tensor(rt, dtype=torch.float32)).tensor
+    turn = (anno['rotation_y'] - plain[:, 6].numpy() + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(np.abs(turn), 0.02, atol=1e-5)
     uv = points_cam2img(cam.corners, torch.tensor(P2, dtype=torch.float32)).numpy()
     box2d = np.concatenate([uv.min(1), uv.max(1)], 1)
     np.testing.assert_allclose(anno['bbox'], box2d, atol=1e-2)  # both fully in the image

@@ -17,7 +17,8 @@ directly)::
 Label text is read and written only by :mod:`t2r_plugin.io.kitti` (one rule set); this module
 converts its :class:`~t2r_plugin.io.kitti.KittiObject` lines to and from annotations, builds
 ground truth from info-file instances and converts network outputs. The conversion of network
-outputs uses mmdet3d's box structures (``Box3DMode`` conversion); they are imported inside
+outputs uses mmdet3d's box structures (the camera conversion is
+:func:`t2r_plugin.io.geometry.sensor_to_camera_boxes`); they are imported inside
 :func:`predictions_to_annotation`, so that reading label folders (``t2r eval``) does not pull
 in torch and mmdet3d.
 """
@@ -31,7 +32,13 @@ from typing import Dict, List, Sequence, Tuple, Union
 import numpy as np
 
 from t2r_plugin.errors import EvaluationWarning, InvalidInputError
-from t2r_plugin.io.geometry import camera_box_corners, image_boxes, observation_angle, wrap_angle
+from t2r_plugin.io.geometry import (
+    camera_box_corners,
+    image_boxes,
+    observation_angle,
+    sensor_to_camera_boxes,
+    wrap_angle,
+)
 from t2r_plugin.io.kitti import (
     GEOMETRY_DECIMALS,
     KittiObject,
@@ -202,7 +209,9 @@ def predictions_to_annotation(
 ) -> Annotation:
     """Convert one sample's 3D detections to a KITTI annotation in the camera frame.
 
-    Boxes are converted with mmdet3d's ``convert_to(Box3DMode.CAM, lidar2cam)``; the image box
+    Boxes are converted with :func:`t2r_plugin.io.geometry.sensor_to_camera_boxes` (the exact
+    inverse of the datasets' camera -> sensor conversion; the yaw turns with the calibration's
+    rotation, which mmdet3d's default ``convert_to`` ignores); the image box
     is the projection of the box with P2 (:func:`t2r_plugin.io.geometry.image_boxes`: near-plane
     clipping, clipped to the image). Boxes whose projection misses the image entirely are
     dropped (mmdet3d's KITTI rule), and so are boxes with a size that is 0 at the written
@@ -222,7 +231,12 @@ def predictions_to_annotation(
         The annotation (truncated and occluded 0), in the input order minus dropped boxes.
     """
     import torch
-    from mmdet3d.structures import BaseInstance3DBoxes, Box3DMode, CameraInstance3DBoxes
+    from mmdet3d.structures import (
+        BaseInstance3DBoxes,
+        Box3DMode,
+        CameraInstance3DBoxes,
+        LiDARInstance3DBoxes,
+    )
 
     if not isinstance(bboxes_3d, BaseInstance3DBoxes):
         raise InvalidInputError(
@@ -248,13 +262,15 @@ def predictions_to_annotation(
             f'classes {list(class_names)}'
         )
     if isinstance(bboxes_3d, CameraInstance3DBoxes):
-        cam_boxes = bboxes_3d.clone()
+        tensor = bboxes_3d.tensor[:, :7].detach().cpu().double().numpy()
     else:
-        rt = torch.as_tensor(
-            np.asarray(lidar2cam, dtype=np.float32), device=bboxes_3d.tensor.device
-        )
-        cam_boxes = bboxes_3d.convert_to(Box3DMode.CAM, rt)
-    tensor = cam_boxes.tensor[:, :7].detach().cpu().double().numpy()
+        if not isinstance(bboxes_3d, LiDARInstance3DBoxes):  # depth boxes: an axis swap about z
+            bboxes_3d = bboxes_3d.convert_to(Box3DMode.LIDAR)
+        tensor = bboxes_3d.tensor[:, :7].detach().cpu().double().numpy()
+        try:  # the inverse of the datasets' conversion: the yaw turns with the calibration
+            tensor = sensor_to_camera_boxes(tensor, lidar2cam)
+        except ValueError as err:
+            raise InvalidInputError(f'{source}: {err}') from None
     if not (np.isfinite(tensor).all() and np.isfinite(scores).all()):
         raise InvalidInputError(f'{source}: predicted boxes or scores contain NaN/inf')
     # A box whose size is 0 at the written precision cannot be a KITTI line (the reader
