@@ -7,7 +7,8 @@ the scene, the labels (camera frame) and the radar folder stay as they were. ``c
 --sensors radar_5frames,lidar`` must then give the radar points a rotating ``lidar2ref``, and
 the converted radar points must fall in the same boxes, in the LiDAR frame, as the raw radar
 points do in the camera frame, which is computed here without the converter, the loader or
-mmdet3d's boxes (camera box corners and a convex-hull test).
+mmdet3d's boxes (camera box corners and a convex-hull test). The datasets' boxes must turn with
+the frame (their yaw too), and boxes put into the turned frame here score 100 in the metric.
 """
 
 import math
