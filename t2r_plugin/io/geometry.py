@@ -115,8 +115,9 @@ def camera_to_sensor_yaw(rotation_y, lidar2cam: np.ndarray) -> np.ndarray:
     and ``R`` the rotation of ``lidar2cam`` (the transpose, not the inverse, keeps this the
     exact inverse for a calibration that is not quite orthonormal), and points along ``d``.
     When the frames differ by a turn about the vertical only, this is turning ``d`` into the
-    sensor frame (mmdet3d's ``correct_yaw=True``); with a tilt the two differ by the square of
-    the tilt (about 1e-4 rad at 1 degree), and only this one round-trips.
+    sensor frame (mmdet3d's ``correct_yaw=True``); with a tilt the two differ by about the
+    square of the tilt (1.5e-4 rad on a synthetic calibration's ~0.9 degree tilt), and only
+    this one round-trips.
 
     Args:
         rotation_y: (N,) yaws about the camera y axis (rad).
@@ -156,6 +157,9 @@ def camera_to_sensor_boxes(boxes_cam: np.ndarray, lidar2cam: np.ndarray) -> np.n
     Returns:
         (N, 7) float64 ``x, y, z, l, w, h, yaw``: bottom centre in the sensor frame (m), sizes
         (m), yaw about the sensor z axis (rad).
+
+    Raises:
+        ValueError: A calibration that is not upright (:func:`camera_to_sensor_yaw`).
     """
     boxes = np.asarray(boxes_cam, dtype=np.float64).reshape(-1, 7)
     cam2lidar = np.linalg.inv(np.asarray(lidar2cam, dtype=np.float64))
@@ -174,6 +178,9 @@ def sensor_to_camera_boxes(boxes: np.ndarray, lidar2cam: np.ndarray) -> np.ndarr
 
     Returns:
         (N, 7) float64 ``x, y, z, l, h, w, rotation_y`` in the rectified camera frame.
+
+    Raises:
+        ValueError: A calibration that is not upright (:func:`camera_to_sensor_yaw`).
     """
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
     rt = np.asarray(lidar2cam, dtype=np.float64)
