@@ -1,8 +1,8 @@
 """Bounded resources (issue 24, item 6): prompts run in chunks, point files checked by size.
 
 Many prompts: the answers do not depend on how the prompts are chunked, and 10,000 prompts run
-in bounded memory (a subprocess reports its peak; one batch of them took 22.8 GB before the
-chunks). Point files: see the probe's ``resources`` cases.
+in bounded memory (a subprocess of a small-grid demo model reports its peak; one batch of them
+took 22.8 GB on the demo grid before the chunks). Point files: see the probe's ``resources`` cases.
 """
 
 import os
@@ -55,42 +55,49 @@ def test_prompt_batch_must_be_a_positive_integer():
             Talk2RadarInferencer(CONFIG, prompt_batch=bad)
 
 
-#: The demo model on a coarse grid (1.28 m pillars, 40 x 40): the same parts, fast per prompt.
+#: The demo model shrunk to what costs little per prompt, every part kept: 2.13 m pillars
+#: (24 x 24 cells: the 3rd backbone stage, 3 x 3, still has graph neighbours for GGF's k = 2;
+#: 16 x 16 has none) and at most 8 candidate boxes per task before the rotated NMS (with the
+#: stock 1000, NMS took 60 % of the time on a 40 x 40 grid). One process: its peak after 16
+#: prompts (one chunk), then after 10,000 more (ru_maxrss only grows).
 _MANY = """
 import resource, sys
 from mmengine.config import Config
 from t2r_plugin.apis import Talk2RadarInferencer
 cfg = Config.fromfile(sys.argv[1])
-v = [1.28, 1.28, 5]
+v = [51.2 / 24, 51.2 / 24, 5]
 m = cfg.model
 m.data_preprocessor.voxel_layer.voxel_size = v
 m.pts_voxel_encoder.voxel_size = v
-m.pts_middle_encoder.output_shape = [40, 40]
-m.pts_bbox_head.bbox_coder.voxel_size = v[:2]
-m.train_cfg.pts.update(grid_size=[40, 40, 1], voxel_size=v)
-m.test_cfg.pts.voxel_size = v[:2]
-n = int(sys.argv[3])
+m.pts_middle_encoder.output_shape = [24, 24]
+m.pts_bbox_head.bbox_coder.update(voxel_size=v[:2], max_num=8)
+m.train_cfg.pts.update(grid_size=[24, 24, 1], voxel_size=v)
+m.test_cfg.pts.update(voxel_size=v[:2], pre_max_size=8, post_max_size=4, max_per_img=8)
 inferencer = Talk2RadarInferencer(cfg)
-prompts = ['the car on the left', 'the cyclist ahead', 'people walking', 'the van'] * (n // 4)
-results = inferencer(sys.argv[2], prompts, score_thr=0.0)
-assert len(results) == n and [r['prompt'] for r in results] == prompts
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+assert inferencer.prompt_batch == 16
+def peak_after(n):
+    prompts = ['the car on the left', 'the cyclist ahead', 'people walking', 'the van'] * (n // 4)
+    results = inferencer(sys.argv[2], prompts, score_thr=0.0)
+    assert len(results) == n and [r['prompt'] for r in results] == prompts
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024
+print(peak_after(16), peak_after(10_000))
 """
 
 
 @pytest.mark.slow
 def test_ten_thousand_prompts_run_in_bounded_memory(points):
+    """10,000 prompts on one frame in the default chunks of 16: the process's peak memory grows
+    by less than 1 GB over one chunk's (the results included). In one batch the same 10,000
+    took 4.8 GB more on this grid, and 22.8 GB on the demo grid before the chunks."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    peaks = {}
-    for n in (16, 10_000):
-        proc = subprocess.run(
-            [sys.executable, '-c', _MANY, CONFIG, points, str(n)],
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=3600,
-        )
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        peaks[n] = int(proc.stdout.split()[-1])  # MB
+    proc = subprocess.run(
+        [sys.executable, '-c', _MANY, CONFIG, points],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=1800,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    one_chunk, ten_thousand = (int(x) for x in proc.stdout.split()[-2:])  # MB
     # one chunk's memory, plus the results: not 10,000 / 16 times more
-    assert peaks[10_000] < peaks[16] + 1024, peaks
+    assert ten_thousand < one_chunk + 1024, (one_chunk, ten_thousand)
