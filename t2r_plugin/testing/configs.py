@@ -90,7 +90,11 @@ def short_run(
     for key in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
         cfg[key].update(num_workers=0, persistent_workers=False)
     cfg.train_dataloader.batch_size = batch_size
-    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=iters, val_interval=iters + 1000)
+    # IterBasedTrainLoop validates after its last iteration whatever val_interval is; val_begin
+    # past the end is what turns that off
+    cfg.train_cfg = dict(
+        type='IterBasedTrainLoop', max_iters=iters, val_interval=iters + 1000, val_begin=iters + 1
+    )
     cfg.param_scheduler = []
     cfg.default_hooks.checkpoint = dict(type='CheckpointHook', interval=iters + 1000)
     cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook')

@@ -1,9 +1,9 @@
 """The LiDAR + Radar5 T-RadarNet configs (projects/T-RadarNet/configs/multi_sensor/).
 
-Each builds the model it says; each ``_minilm_`` (offline) config trains two iterations and
-validates on the synthetic release converted with ``t2r create-data --sensors
+Each builds the model it says; each ``_minilm_`` (offline) config trains one iteration (a batch
+of two) and validates on the synthetic release converted with ``t2r create-data --sensors
 radar_5frames,lidar`` (the data it names: ``lidar-radar5/talk2radar_infos_*.pkl`` under the
-data root), as shipped apart from a two-iteration schedule, no workers and mmcv's DCN for
+data root), as shipped apart from a one-iteration schedule, no workers and mmcv's DCN for
 speed. The paper variants differ from those only in the text encoder (ALBERT, not
 downloadable here).
 """
@@ -78,7 +78,7 @@ def converted_release(release_root, tmp_path_factory):
 def test_each_offline_config_trains_and_validates_on_the_data_it_names(
     kind, converted_release, tmp_path
 ):
-    cfg = short_run(config(kind), str(converted_release), tmp_path / 'work', iters=2)
+    cfg = short_run(config(kind), str(converted_release), tmp_path / 'work', iters=1)
     cfg.experiment_name = f'{kind}_{uuid.uuid4().hex[:8]}'
     cfg.model.pts_bbox_head.separate_head.dcn_config.type = 'DCNTorch'
     cfg.val_dataloader.dataset.indices = 2
