@@ -46,7 +46,7 @@ def test_the_section_is_create_data_then_mim_train():
 
 def test_the_two_commands_give_an_evaluated_pointpillars_radar_model(tmp_path):
     (tmp_path / 'configs').symlink_to(REPO / 'configs')
-    env = subprocess_env(threads=2)
+    env = subprocess_env(threads=1)
     env.pop('PYTHONPATH')  # the installed plugin only
     env['PATH'] = os.pathsep.join([str(Path(venv_bin('t2r')).parent), env['PATH']])
     synth = subprocess.run(

@@ -5,7 +5,6 @@ in bounded memory (a subprocess of a small-grid demo model reports its peak; one
 took 22.8 GB on the demo grid before the chunks). Point files: see the probe's ``resources`` cases.
 """
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -16,7 +15,7 @@ import pytest
 from t2r_plugin.apis import Talk2RadarInferencer
 from t2r_plugin.apis.inferencer import DEFAULT_PROMPT_BATCH
 from t2r_plugin.config_files import DEMO_CONFIG, config_file
-from tests import REPO
+from tests.training.train_setup import subprocess_env
 
 CONFIG = str(config_file(DEMO_CONFIG))
 
@@ -89,7 +88,7 @@ def test_ten_thousand_prompts_run_in_bounded_memory(points):
     """10,000 prompts on one frame in the default chunks of 16: the process's peak memory grows
     by less than 1 GB over one chunk's (the results included). In one batch the same 10,000
     took 4.8 GB more on this grid, and 22.8 GB on the demo grid before the chunks."""
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env = subprocess_env(threads=1)  # the repository on the path, one math thread
     proc = subprocess.run(
         [sys.executable, '-c', _MANY, CONFIG, points],
         capture_output=True,

@@ -52,7 +52,7 @@ def usage_run(tmp_path_factory):
     for name in ('projects', 'configs'):
         (here / name).symlink_to(REPO / name)
     root = here / 'talk2radar'
-    env = subprocess_env(threads=2)
+    env = subprocess_env(threads=1)
     env.pop('PYTHONPATH')  # the installed plugin only
     env['PATH'] = os.pathsep.join([str(Path(venv_bin('t2r')).parent), env['PATH']])
     synth = subprocess.run(

@@ -4,7 +4,8 @@ the tests is imported or put on the path of these runs.
 
 The config is ``t2r_plugin.config_files.DEMO_CONFIG`` (T-RadarNet at demo size on the
 Talk2Radar dataset base), pointed at the synthetic set and cut to one iteration of one sample
-with ``--cfg-options``, as a user would; ``--resume`` then continues it to a second.
+(and a validation of two samples) with ``--cfg-options``, as a user would; ``--resume`` then
+continues it to a second.
 
 Also checked, because both need ``t2r_plugin.compat`` on this stack: ``--resume`` in a fresh
 process (loading an mmengine checkpoint before any HistoryBuffer exists) and
@@ -39,11 +40,12 @@ def data_options(root: Path, iters: int) -> list:
         f'data_root={root}',  # the one key for the data (configs/README.md)
         f'train_cfg.max_iters={iters}',
         'train_dataloader.batch_size=1',
+        'val_dataloader.dataset.indices=2',  # the validation after the last iteration: 2 samples
         'default_hooks.logger.interval=1',
     ]
 
 
-def mim_train(root: Path, work_dir: Path, iters: int, *args: str, cwd: Path, threads: int = 2):
+def mim_train(root: Path, work_dir: Path, iters: int, *args: str, cwd: Path, threads: int = 1):
     cmd = [
         venv_bin('mim'),
         'train',

@@ -57,7 +57,7 @@ def release_copy(request, tmp_path) -> Path:
 
 
 def user_env() -> dict:
-    env = subprocess_env(threads=2)
+    env = subprocess_env(threads=1)
     env.pop('PYTHONPATH')  # the plugin comes from the installed package, as for a user
     return env
 

@@ -32,7 +32,7 @@ def checkpoint(tmp_path_factory):
 
 
 def mim_test(root, checkpoint, work_dir, *args, config=CONFIG, options=None):
-    env = subprocess_env(threads=2)
+    env = subprocess_env(threads=1)
     env.pop('PYTHONPATH')  # the plugin comes from the installed package, as for a user
     env.pop('DISPLAY', None)
     env.pop('WAYLAND_DISPLAY', None)
