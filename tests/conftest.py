@@ -25,6 +25,12 @@ import os
 
 os.environ.setdefault('HF_HUB_OFFLINE', '1')
 os.environ.setdefault('TRANSFORMERS_OFFLINE', '1')
+if os.environ.get('PYTEST_XDIST_WORKER'):
+    # One math thread per xdist worker (`make test`: two workers on two cores), set before
+    # torch is imported and inherited by the runs a test starts: a second OpenMP thread only
+    # spin-waits for a core the other worker holds (t2r_plugin.testing.single_thread).
+    os.environ.setdefault('OMP_NUM_THREADS', '1')
+    os.environ.setdefault('MKL_NUM_THREADS', '1')
 
 import pytest  # noqa: E402
 
