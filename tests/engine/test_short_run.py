@@ -2,9 +2,10 @@
 checkpoints that resume and load.
 
 The demo config (T-RadarNet at demo size on the Talk2Radar dataset base and the runtime base)
-is built with ``RUNNERS.build`` from ``data_root`` and a two-iteration schedule only, trains
-with validation at the end, then tests; a second runner resumes from the slim checkpoint, and
-mmdet3d's ``init_model`` and ``Talk2RadarInferencer`` load it.
+is built with ``RUNNERS.build`` from ``data_root``, a two-iteration schedule and four
+validation / test samples only, trains with validation at the end, then tests; a second runner
+resumes from the slim checkpoint, and mmdet3d's ``init_model`` and ``Talk2RadarInferencer``
+load it.
 """
 
 import json
@@ -38,6 +39,9 @@ def run_cfg(root: str, work_dir: Path, iters: int, resume: bool = False) -> Conf
             'train_cfg.max_iters': iters,
             'train_cfg.val_interval': 2,
             'train_dataloader.batch_size': 2,
+            # 4 of the 12 validation samples: enough for the 4 progress lines checked below
+            'val_dataloader.dataset.indices': 4,
+            'test_dataloader.dataset.indices': 4,
             'default_hooks.checkpoint.interval': 1,
             'default_hooks.checkpoint.max_keep_ckpts': -1,
             'resume': resume,
