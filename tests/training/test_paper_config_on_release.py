@@ -2,8 +2,8 @@
 
 The release tree (``release_root``: every sensor folder with ``ImageSets/``, ``training/`` and
 ``testing/`` without labels, as the Talk2Radar / VoD release lays it out; one prompt per frame)
-is converted with ``t2r create-data``; the paper's T-RadarNet config is trained for one short
-epoch with ``mim train`` and tested with ``mim test``, with the tiny ALBERT swapped in by
+is converted with ``t2r create-data``; the paper's T-RadarNet config is trained for one epoch
+of one iteration with ``mim train`` and tested with ``mim test``, with the tiny ALBERT swapped in by
 ``--cfg-options`` (nothing else of the model changes: the paper's 320 x 320 grid). Validation
 and test both evaluate the labelled val split and print the EAA / DCA tables.
 """
@@ -71,7 +71,7 @@ def options(root: Path, tiny_albert: Path) -> list:
         'train_cfg.max_epochs=1',
         'train_cfg.val_interval=1',
         'train_dataloader.batch_size=2',
-        'train_dataloader.dataset.indices=4',  # two iterations
+        'train_dataloader.dataset.indices=2',  # one iteration
         *(f'{loader}.num_workers=0' for loader in loaders),
         *(f'{loader}.persistent_workers=False' for loader in loaders),
         'model.pts_bbox_head.separate_head.dcn_config.type=DCNTorch',  # mmcv's DCN, faster on CPU
