@@ -70,7 +70,11 @@ def test_show_dir_writes_one_picture_per_prompt(synthetic_set, checkpoint, tmp_p
 
 def test_show_without_a_display_says_what_to_use(synthetic_set, checkpoint, tmp_path):
     work_dir = tmp_path / 'work'
-    log = mim_test(synthetic_set.root, checkpoint, work_dir, '--show', '--task', 'lidar_det')
+    # two samples: enough to see the line said once per run, not once per sample
+    options = ['test_dataloader.dataset.ann_file=radar_5frames/talk2radar_infos_val.pkl',
+               'test_dataloader.dataset.indices=2']  # fmt: skip
+    log = mim_test(synthetic_set.root, checkpoint, work_dir, '--show', '--task', 'lidar_det',
+                   options=options)  # fmt: skip
     lines = [line for line in log.splitlines() if 'cannot show pictures' in line]
     assert len(lines) == 1, log[-3000:]
     assert 'no display' in lines[0] and '--show-dir DIR' in lines[0]
