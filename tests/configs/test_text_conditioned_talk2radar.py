@@ -3,8 +3,8 @@
 Each config of ``configs/text_conditioned/`` (mmdet3d's stock model base, text-conditioned in
 ``configs/text_conditioned/_base_/``, on the Talk2Radar dataset base) is run as a user runs it:
 ``RUNNERS.build`` on the config with ``--cfg-options``-style overrides only (the data root, two
-iterations of two samples, validation at the end), on the session's synthetic set; nothing of
-the model is changed, the grids are the shipped ones.
+iterations of two samples, validation of three samples at the end), on the session's synthetic
+set; nothing of the model is changed, the grids are the shipped ones.
 """
 
 import uuid
@@ -45,7 +45,8 @@ pytestmark = pytest.mark.slow
 
 
 def short_run_options(root: str, work_dir: Path) -> dict:
-    """What a user passes with ``--cfg-options`` for a smoke run of two iterations."""
+    """What a user passes with ``--cfg-options`` for a smoke run of two iterations and a
+    validation of three samples."""
     return {
         'data_root': root,
         'work_dir': str(work_dir),
@@ -59,6 +60,7 @@ def short_run_options(root: str, work_dir: Path) -> dict:
         'train_dataloader.num_workers': 0,
         'train_dataloader.persistent_workers': False,
         'val_dataloader.num_workers': 0,
+        'val_dataloader.dataset.indices': 3,  # 3 of the 12 samples: the metric has its own tests
         'val_dataloader.persistent_workers': False,
         'default_hooks.checkpoint.by_epoch': False,
         'default_hooks.checkpoint.interval': 2,
