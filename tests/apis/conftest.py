@@ -1,6 +1,11 @@
 """What the inference tests share: the demo config, one frame of the synthetic set, the
 inferencer and checkpoints of the demo T-RadarNet with initialised weights (the plumbing, not
-the answers)."""
+the answers).
+
+Session-scoped (made once per pytest process, i.e. per xdist worker, not once per module of
+this folder): the checkpoints are files nobody writes to, the inferencer and the frame are only
+read.
+"""
 
 from pathlib import Path
 
@@ -13,7 +18,7 @@ CONFIG = str(config_file(DEMO_CONFIG))
 CLASSES = ('Pedestrian', 'Cyclist', 'Car')
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='session')
 def frame(synthetic_set) -> dict:
     """The first training frame of ``synthetic_set``: its id, point, calibration, label and
     image files and the set's root."""
@@ -29,7 +34,7 @@ def frame(synthetic_set) -> dict:
     )
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='session')
 def inferencer():
     """The inferencer of the demo config with initialised weights."""
     from t2r_plugin.apis import Talk2RadarInferencer
@@ -57,13 +62,13 @@ def _write_checkpoint(path: Path, init_bias=None) -> str:
     return str(path)
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='session')
 def checkpoint(tmp_path_factory) -> str:
     """A checkpoint of the demo T-RadarNet with initialised weights (seed 0) and its classes."""
     return _write_checkpoint(tmp_path_factory.mktemp('ckpt') / 'demo.pth')
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope='session')
 def low_score_checkpoint(tmp_path_factory) -> str:
     """The demo T-RadarNet with initialised weights whose heatmap prior is ``sigmoid(-3) =
     0.047``: every score lies below the model's ``score_threshold`` of 0.1."""
