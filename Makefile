@@ -4,6 +4,9 @@ VENV ?= .venv
 PYTEST_ARGS ?=
 # Test workers (pytest-xdist): the machines have 2 cores; TEST_WORKERS=0 runs in one process.
 TEST_WORKERS ?= 2
+# Whole test modules to a worker: a module's fixtures (a trained run, a README's commands) are
+# then made once, not once in each worker that gets one of its tests.
+XDIST = -n $(TEST_WORKERS) --dist loadscope
 
 .PHONY: setup demo test test-fast lint format
 
@@ -14,11 +17,11 @@ demo: setup
 	$(VENV)/bin/t2r demo
 
 test: setup
-	$(VENV)/bin/python -m pytest tests -n $(TEST_WORKERS) $(PYTEST_ARGS)
+	$(VENV)/bin/python -m pytest tests $(XDIST) $(PYTEST_ARGS)
 
 # Everything but the end-to-end runs marked slow.
 test-fast: setup
-	$(VENV)/bin/python -m pytest tests -m "not slow" -n $(TEST_WORKERS) $(PYTEST_ARGS)
+	$(VENV)/bin/python -m pytest tests -m "not slow" $(XDIST) $(PYTEST_ARGS)
 
 # The linter and the formatter check (rules in pyproject.toml [tool.ruff]); CI runs it first.
 lint: setup
