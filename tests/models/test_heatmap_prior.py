@@ -88,6 +88,7 @@ def test_padding_tokens_do_not_change_the_bias():
         (dict(num_classes=0), 'positive'),
         (dict(token_channels=0), 'positive'),
         (dict(x_step=0), 'positive'),
+        (dict(loss_weight=-1.0), 'loss_weight'),
     ],
 )
 def test_bad_arguments_are_clear_errors(kw, match):
@@ -216,6 +217,9 @@ def test_a_training_step_trains_the_prior_and_multi_prompt_inference_matches():
     optim = OptimWrapper(torch.optim.AdamW(model.parameters(), lr=1e-3))
     log = model.train_step(_batch(items), optim)
     assert torch.isfinite(log['loss'])
+    # the prior's own heatmap loss, per task, beside the head's
+    prior_losses = [k for k in log if k.endswith('loss_heatmap_prior')]
+    assert len(prior_losses) == 3 and all(float(log[k]) > 0 for k in prior_losses)
     # the coefficient maps start at zero and move in the first step (their gradient is
     # direct); the layers behind them get a gradient once they are non-zero
     assert all(w.abs().sum() == 0 for w in before)
@@ -233,6 +237,23 @@ def test_a_training_step_trains_the_prior_and_multi_prompt_inference_matches():
             single.set_metainfo(dict(prompt=prompt))
             want = model.test_step(_batch([(points, single)]))[0].pred_instances_3d
             assert_same_detections(got.pred_instances_3d, want)
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_without_its_own_loss_the_prior_trains_through_the_heatmap_only():
+    model, cfg, pcr = detector()
+    model.train()
+    items = _frames(cfg, pcr, ['the car on the left', 'all the cars'])
+    data = model.data_preprocessor(_batch(items), True)
+    with_own = model.loss(data['inputs'], data['data_samples'])
+    model.heatmap_prior.loss_weight = 0.0
+    try:
+        without = model.loss(data['inputs'], data['data_samples'])
+    finally:
+        model.heatmap_prior.loss_weight = 1.0
+    assert any(k.endswith('loss_heatmap_prior') for k in with_own)
+    assert not any(k.endswith('loss_heatmap_prior') for k in without)
+    assert set(with_own) - set(without) == {f'task{t}.loss_heatmap_prior' for t in range(3)}
 
 
 @pytest.mark.usefixtures('mmdet3d_scope')

@@ -178,6 +178,8 @@ class TextConditionedMixin:
                 f'{sum(self._prior_task_classes)} heatmap channels over its tasks'
             )
         self.heatmap_prior = MODELS.build(cfg)
+        self._prior_head = head
+        self._prior_biases = None
         head.register_forward_hook(self._add_heatmap_prior)
 
     def _add_heatmap_prior(self, module: nn.Module, args: tuple, output):
@@ -202,6 +204,8 @@ class TextConditionedMixin:
         biases = [
             self.heatmap_prior(f, ctx.text).split(self._prior_task_classes, dim=1) for f in feats
         ]
+        if self.training:  # for the prior's own loss (`_heatmap_prior_loss`)
+            self._prior_biases = biases
         return type(output)(
             [dict(d, heatmap=d['heatmap'] + biases[lvl][task]) for lvl, d in enumerate(levels)]
             for task, levels in enumerate(output)
@@ -326,7 +330,37 @@ class TextConditionedMixin:
     def loss(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample], **kwargs):
         """The stock detector's ``loss`` with the samples' prompts fused into the backbone."""
         with self.text_conditioning(batch_data_samples):
-            return super().loss(batch_inputs_dict, batch_data_samples, **kwargs)
+            losses = super().loss(batch_inputs_dict, batch_data_samples, **kwargs)
+        if self.heatmap_prior is not None and self.heatmap_prior.loss_weight > 0:
+            losses.update(self._heatmap_prior_loss(batch_data_samples))
+        return losses
+
+    def _heatmap_prior_loss(self, batch_data_samples: List[Det3DDataSample]) -> dict:
+        """The prior's own heatmap loss: its bias alone, against the referents' heatmaps.
+
+        The head's target heatmaps (``get_targets``: a Gaussian per referent) and its
+        heatmap loss (``loss_cls``) score ``σ(bias)`` (clipped to [1e-4, 1 - 1e-4]) per task, weighted by
+        ``heatmap_prior.loss_weight``: the prior learns where the prompt's referents are, a
+        direct signal beside the one it gets through the summed heatmap.
+        """
+        head = self._prior_head
+        biases, self._prior_biases = self._prior_biases, None
+        if biases is None:
+            raise RuntimeError(f'{type(self).__name__}: the head ran no heatmap prior')
+        gts = [s.gt_instances_3d for s in batch_data_samples]
+        pad = getattr(head, '_with_zero_velocity', None)  # 7-d VoD boxes -> CenterHead's 9-d
+        if pad is not None:
+            gts = [pad(gt) for gt in gts]
+        heatmaps = head.get_targets(gts)[0]
+        losses = {}
+        for task, target in enumerate(heatmaps):
+            num_pos = target.eq(1).float().sum().item()
+            # as mmdet3d's clip_sigmoid, without its in-place sigmoid (the bias is a view)
+            pred = biases[0][task].sigmoid().clamp(1e-4, 1 - 1e-4)
+            losses[f'task{task}.loss_heatmap_prior'] = self.heatmap_prior.loss_weight * (
+                head.loss_cls(pred, target, avg_factor=max(num_pos, 1))
+            )
+        return losses
 
     def predict(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample], **kwargs):
         """The stock detector's ``predict`` with the samples' prompts fused into the backbone."""

@@ -6,7 +6,7 @@ them is translation-equivariant: nothing in GGF (one gate vector per prompt, eq.
 in another. PHP adds, per prompt, class and BEV cell, a logit bias that is linear in two sets
 of per-cell features, with coefficients read from the prompt's tokens::
 
-    p          = max_l MLP(token_l)                                   (B, T)   valid tokens
+    p          = LayerNorm(max_l MLP(token_l))                        (B, T)   valid tokens
     bias[c]    = A_c(p) · φ(x, y) + D_c(p) · ψ(F) + b_c(p)             (B, N, H, W)
     heatmap[c] = heatmap[c] + bias[c]
 
@@ -19,7 +19,10 @@ The prompt vector is a max over a token MLP, not a sentence embedding: MiniLM's 
 of "the cars on the left" and "... on the right" have cosine 0.974 (FACTS §7), while the tokens
 "left" and "right" differ. The bias is *added* to the logits, so its gradient reaches ``A``,
 ``D`` and ``b`` from the first step (all zero at the start: the detector starts as its text
-fusion alone). It is attached to a detector's head by ``heatmap_prior=dict(...)`` of
+fusion alone). Besides the gradient through the summed heatmap, the prior has a loss of its own
+in training (``loss_weight``): ``σ(bias)`` alone against the referents' target heatmaps, with the
+head's heatmap loss, so it learns where the prompt's referents are even while the head's own
+heatmap already fits. It is attached to a detector's head by ``heatmap_prior=dict(...)`` of
 ``TextConditioned3DDetector``.
 """
 
@@ -53,6 +56,9 @@ class PromptHeatmapPrior(BaseModule):
         content_channels (int): Width ``P`` of the feature projection ``ψ``.
         x_step (float): Spacing of the position encoding's soft steps along x (m).
         y_step (float): The same along y (m).
+        loss_weight (float): Weight of the prior's own heatmap loss in training (its bias
+            alone against the referents' heatmaps, with the head's heatmap loss; computed by
+            ``TextConditioned3DDetector``); 0 trains it only through the summed heatmap.
         norm_cfg (dict): Norm after ``ψ``'s conv.
         act_cfg (dict): Activation after it.
         init_cfg (dict, optional): mmengine init config.
@@ -72,6 +78,7 @@ class PromptHeatmapPrior(BaseModule):
         content_channels: int = 16,
         x_step: float = 2.5,
         y_step: float = 1.5,
+        loss_weight: float = 1.0,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
         init_cfg: Optional[dict] = None,
@@ -84,6 +91,8 @@ class PromptHeatmapPrior(BaseModule):
                 f'x1 > x0 and y1 > y0, got {list(point_cloud_range)}'
             )
         sizes = (in_channels, text_channels, num_classes, token_channels, content_channels)
+        if loss_weight < 0:
+            raise ValueError(f'PromptHeatmapPrior: loss_weight must be >= 0, got {loss_weight}')
         if min(sizes) <= 0 or min(x_step, y_step) <= 0:
             raise ValueError(
                 'PromptHeatmapPrior: in_channels, text_channels, num_classes, token_channels, '
@@ -97,12 +106,16 @@ class PromptHeatmapPrior(BaseModule):
         self.content_channels = content_channels
         self.x_step = x_step
         self.y_step = y_step
+        self.loss_weight = float(loss_weight)
         self.num_position = num_position_channels(pcr, x_step, y_step)
         self.token_mlp = nn.Sequential(
             nn.Linear(text_channels, token_channels),
             nn.ReLU(inplace=True),
             nn.Linear(token_channels, token_channels),
         )
+        # the max over tokens differs little between prompts that differ in one word: the
+        # norm puts those differences on the scale the coefficient maps read
+        self.prompt_norm = nn.LayerNorm(token_channels)
         self.w_place = nn.Linear(token_channels, num_classes * self.num_position)
         self.w_content = nn.Linear(token_channels, num_classes * content_channels)
         self.w_bias = nn.Linear(token_channels, num_classes)
@@ -135,10 +148,10 @@ class PromptHeatmapPrior(BaseModule):
         return enc
 
     def prompt_vector(self, text: TextFeatures) -> Tensor:
-        """Max over the valid tokens of the token MLP: ``(B, L, C_t)`` -> ``(B, T)``."""
+        """Max over the valid tokens of the token MLP, normalised: ``(B, L, C_t)`` -> ``(B, T)``."""
         tokens = self.token_mlp(text.tokens)
         tokens = tokens.masked_fill(~text.mask[:, :, None], float('-inf'))
-        return tokens.amax(dim=1)
+        return self.prompt_norm(tokens.amax(dim=1))
 
     def forward(self, x: Tensor, text: TextFeatures) -> Tensor:
         """The bias to add to the heatmap logits.
