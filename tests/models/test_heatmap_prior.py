@@ -11,6 +11,7 @@ from torch import nn
 import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.models import TextFeatures
 from t2r_plugin.models.text_fusion import PromptHeatmapPrior
+from t2r_plugin.models.text_fusion.heatmap_prior import hashed_word_ids
 from t2r_plugin.testing import (
     assert_same_detections,
     crop_point_cloud_range,
@@ -80,6 +81,26 @@ def test_padding_tokens_do_not_change_the_bias():
         assert not torch.allclose(prior(x, text), prior(x, other))
 
 
+def test_word_table_reads_the_prompts_words():
+    prior = build(word_buckets=64)
+    nn.init.normal_(prior.w_place.weight, std=0.1)
+    x = torch.randn(2, 8, 6, 6)
+    text = random_text_features(1).index_select(torch.tensor([0, 0]))  # the same tokens twice
+    with torch.no_grad():
+        bias = prior(x, text, ['the cars on the left', 'the cars on the right'])
+        assert not torch.allclose(bias[0], bias[1])  # only the words differ
+        same = prior(x, text, ['the cars on the left', 'The cars on the LEFT!'])
+        assert torch.allclose(same[0], same[1])  # case and punctuation are not words
+    assert hashed_word_ids('on the left', 64) == hashed_word_ids('On the left.', 64)
+    assert len(hashed_word_ids('between 5 and 15 m', 4096)) == 5 + 4  # words and pairs
+    assert hashed_word_ids('', 8) == [0]
+    with pytest.raises(ValueError, match='needs the prompts'):
+        prior(x, text)
+    loss = prior(x, text, ['left', 'right']).sum()
+    loss.backward()
+    assert prior.words.weight.grad.abs().sum() > 0
+
+
 @pytest.mark.parametrize(
     'kw, match',
     [
@@ -89,6 +110,7 @@ def test_padding_tokens_do_not_change_the_bias():
         (dict(token_channels=0), 'positive'),
         (dict(x_step=0), 'positive'),
         (dict(loss_weight=-1.0), 'loss_weight'),
+        (dict(word_buckets=-1), 'word_buckets'),
     ],
 )
 def test_bad_arguments_are_clear_errors(kw, match):
@@ -156,7 +178,9 @@ def detector():
     if 'model' not in _BUILT:
         cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
         pcr = crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
-        cfg.model.heatmap_prior = dict(type='PromptHeatmapPrior', point_cloud_range=pcr)
+        cfg.model.heatmap_prior = dict(
+            type='PromptHeatmapPrior', point_cloud_range=pcr, word_buckets=256
+        )
         torch.manual_seed(0)
         model = MODELS.build(cfg.model)
         model.init_weights()

@@ -14,5 +14,7 @@ model = dict(
         content_channels=16,
         x_step=2.5,
         y_step=1.5,
+        word_buckets=4096,
+        loss_weight=1.0,
     )
 )

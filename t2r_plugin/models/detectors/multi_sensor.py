@@ -274,7 +274,7 @@ class MultiSensorMixin:
         if ctx.frame_index is not None:  # K prompts on few frames: expand, then no re-indexing
             maps = {s: m.index_select(0, ctx.frame_index) for s, m in maps.items()}
             valid = valid.index_select(0, ctx.frame_index)
-            self._text_context = _TextContext(ctx.text, None)
+            self._text_context = _TextContext(ctx.text, None, ctx.prompts)
         return self.sensor_fusion(maps, valid, ctx.text)
 
     def extract_feat(self, batch_inputs_dict: dict, *args, **kwargs):

@@ -75,11 +75,19 @@ class _TextContext:
     Args:
         text: Features of K prompts.
         frame_index: ``(K,)`` long, the BEV map of each prompt; None: prompt i reads map i.
+        prompts: The K prompts themselves (modules that read their words, e.g. the heatmap
+            prior's word embeddings).
     """
 
-    def __init__(self, text: TextFeatures, frame_index: Optional[Tensor]) -> None:
+    def __init__(
+        self,
+        text: TextFeatures,
+        frame_index: Optional[Tensor],
+        prompts: Optional[List[str]] = None,
+    ) -> None:
         self.text = text
         self.frame_index = frame_index
+        self.prompts = prompts
 
 
 class TextConditionedMixin:
@@ -202,7 +210,8 @@ class TextConditionedMixin:
             )
         feats = args[0] if isinstance(args[0], (list, tuple)) else [args[0]]
         biases = [
-            self.heatmap_prior(f, ctx.text).split(self._prior_task_classes, dim=1) for f in feats
+            self.heatmap_prior(f, ctx.text, ctx.prompts).split(self._prior_task_classes, dim=1)
+            for f in feats
         ]
         if self.training:  # for the prior's own loss (`_heatmap_prior_loss`)
             self._prior_biases = biases
@@ -265,8 +274,9 @@ class TextConditionedMixin:
         """
         if self._text_context is not None:
             raise RuntimeError(f'{type(self).__name__}: nested text conditioning')
-        text = self.text_encoder(self.prompts_of(batch_data_samples))
-        self._text_context = _TextContext(text, frame_index)
+        prompts = self.prompts_of(batch_data_samples)
+        text = self.text_encoder(prompts)
+        self._text_context = _TextContext(text, frame_index, prompts)
         try:
             yield text
         finally:
@@ -339,9 +349,9 @@ class TextConditionedMixin:
         """The prior's own heatmap loss: its bias alone, against the referents' heatmaps.
 
         The head's target heatmaps (``get_targets``: a Gaussian per referent) and its
-        heatmap loss (``loss_cls``) score ``σ(bias)`` (clipped to [1e-4, 1 - 1e-4]) per task, weighted by
-        ``heatmap_prior.loss_weight``: the prior learns where the prompt's referents are, a
-        direct signal beside the one it gets through the summed heatmap.
+        heatmap loss (``loss_cls``) score ``σ(bias)`` (clipped to [1e-4, 1 - 1e-4]) per task,
+        weighted by ``heatmap_prior.loss_weight``: the prior learns where the prompt's
+        referents are, a direct signal beside the one it gets through the summed heatmap.
         """
         head = self._prior_head
         biases, self._prior_biases = self._prior_biases, None

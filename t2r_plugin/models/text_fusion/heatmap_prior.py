@@ -6,7 +6,7 @@ them is translation-equivariant: nothing in GGF (one gate vector per prompt, eq.
 in another. PHP adds, per prompt, class and BEV cell, a logit bias that is linear in two sets
 of per-cell features, with coefficients read from the prompt's tokens::
 
-    p          = LayerNorm(max_l MLP(token_l))                        (B, T)   valid tokens
+    p          = LayerNorm(max_l MLP(token_l)) [+ Σ_w E[w]]           (B, T)   valid tokens
     bias[c]    = A_c(p) · φ(x, y) + D_c(p) · ψ(F) + b_c(p)             (B, N, H, W)
     heatmap[c] = heatmap[c] + bias[c]
 
@@ -17,7 +17,10 @@ of per-cell features, with coefficients read from the prompt's tokens::
 
 The prompt vector is a max over a token MLP, not a sentence embedding: MiniLM's pooled vectors
 of "the cars on the left" and "... on the right" have cosine 0.974 (FACTS §7), while the tokens
-"left" and "right" differ. The bias is *added* to the logits, so its gradient reaches ``A``,
+"left" and "right" differ. With ``word_buckets`` a learned table ``E`` of the prompt's (hashed)
+words and word pairs is added to it: "left" gets weights of its own the first time it is seen,
+while the frozen encoder's tokens carry what a word the table never saw means. The bias is
+*added* to the logits, so its gradient reaches ``A``,
 ``D`` and ``b`` from the first step (all zero at the start: the detector starts as its text
 fusion alone). Besides the gradient through the summed heatmap, the prior has a loss of its own
 in training (``loss_weight``): ``σ(bias)`` alone against the referents' target heatmaps, with the
@@ -28,7 +31,9 @@ heatmap already fits. It is attached to a detector's head by ``heatmap_prior=dic
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+import re
+import zlib
+from typing import List, Optional, Sequence
 
 import torch
 from mmcv.cnn import ConvModule
@@ -39,7 +44,25 @@ from torch import Tensor, nn
 from ..layers.bev_position import bev_position_encoding, num_position_channels
 from ..text_encoders import TextFeatures
 
-__all__ = ['PromptHeatmapPrior']
+__all__ = ['PromptHeatmapPrior', 'hashed_word_ids']
+
+_WORD = re.compile(r'[a-z]+|\d+(?:\.\d+)?')
+
+
+def hashed_word_ids(prompt: str, num_buckets: int) -> List[int]:
+    """Bucket ids of a prompt's lower-cased words and word pairs (CRC-32, stable everywhere).
+
+    Args:
+        prompt: The prompt.
+        num_buckets: Table size.
+
+    Returns:
+        One id per word and per pair of neighbouring words ("between 5", "5 and", ...), in
+        ``[0, num_buckets)``; ``[0]`` for a prompt without a word.
+    """
+    words = _WORD.findall(prompt.lower())
+    grams = words + [f'{a} {b}' for a, b in zip(words, words[1:])]
+    return [zlib.crc32(g.encode()) % num_buckets for g in grams] or [0]
 
 
 @MODELS.register_module()
@@ -56,6 +79,9 @@ class PromptHeatmapPrior(BaseModule):
         content_channels (int): Width ``P`` of the feature projection ``ψ``.
         x_step (float): Spacing of the position encoding's soft steps along x (m).
         y_step (float): The same along y (m).
+        word_buckets (int): Size of a learned table of the prompt's words and word pairs
+            (hashed, :func:`hashed_word_ids`), summed into the prompt vector: a word such as
+            "left" gets weights of its own from its first occurrence; 0: tokens only.
         loss_weight (float): Weight of the prior's own heatmap loss in training (its bias
             alone against the referents' heatmaps, with the head's heatmap loss; computed by
             ``TextConditioned3DDetector``); 0 trains it only through the summed heatmap.
@@ -78,6 +104,7 @@ class PromptHeatmapPrior(BaseModule):
         content_channels: int = 16,
         x_step: float = 2.5,
         y_step: float = 1.5,
+        word_buckets: int = 0,
         loss_weight: float = 1.0,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
@@ -91,6 +118,8 @@ class PromptHeatmapPrior(BaseModule):
                 f'x1 > x0 and y1 > y0, got {list(point_cloud_range)}'
             )
         sizes = (in_channels, text_channels, num_classes, token_channels, content_channels)
+        if word_buckets < 0:
+            raise ValueError(f'PromptHeatmapPrior: word_buckets must be >= 0, got {word_buckets}')
         if loss_weight < 0:
             raise ValueError(f'PromptHeatmapPrior: loss_weight must be >= 0, got {loss_weight}')
         if min(sizes) <= 0 or min(x_step, y_step) <= 0:
@@ -116,6 +145,10 @@ class PromptHeatmapPrior(BaseModule):
         # the max over tokens differs little between prompts that differ in one word: the
         # norm puts those differences on the scale the coefficient maps read
         self.prompt_norm = nn.LayerNorm(token_channels)
+        self.word_buckets = word_buckets
+        self.words = (
+            nn.EmbeddingBag(word_buckets, token_channels, mode='sum') if word_buckets else None
+        )
         self.w_place = nn.Linear(token_channels, num_classes * self.num_position)
         self.w_content = nn.Linear(token_channels, num_classes * content_channels)
         self.w_bias = nn.Linear(token_channels, num_classes)
@@ -135,6 +168,9 @@ class PromptHeatmapPrior(BaseModule):
         for layer in (self.w_place, self.w_content, self.w_bias):
             nn.init.zeros_(layer.weight)
             nn.init.zeros_(layer.bias)
+        if self.words is not None:
+            # distinct random rows: words tell prompts apart from the first step
+            nn.init.normal_(self.words.weight, std=0.3)
 
     def position_encoding(self, height: int, width: int, device: torch.device) -> Tensor:
         """``φ`` ``(K, H, W)`` of this module's range, cached per grid and device."""
@@ -147,13 +183,36 @@ class PromptHeatmapPrior(BaseModule):
             self._position_cache[key] = enc
         return enc
 
-    def prompt_vector(self, text: TextFeatures) -> Tensor:
-        """Max over the valid tokens of the token MLP, normalised: ``(B, L, C_t)`` -> ``(B, T)``."""
+    def prompt_vector(self, text: TextFeatures, prompts: Optional[Sequence[str]] = None) -> Tensor:
+        """The prompt vector ``(B, T)``.
+
+        The normalised max over the valid tokens of the token MLP, plus the sum of the word
+        table's rows of the prompt's words (with ``word_buckets``).
+
+        Raises:
+            ValueError: The module has a word table and ``prompts`` is not one per row.
+        """
         tokens = self.token_mlp(text.tokens)
         tokens = tokens.masked_fill(~text.mask[:, :, None], float('-inf'))
-        return self.prompt_norm(tokens.amax(dim=1))
+        p = self.prompt_norm(tokens.amax(dim=1))
+        if self.words is None:
+            return p
+        if prompts is None or len(prompts) != p.shape[0]:
+            raise ValueError(
+                f'PromptHeatmapPrior: word_buckets={self.word_buckets} needs the prompts '
+                f'themselves, one per map (got {None if prompts is None else len(prompts)} '
+                f'for {p.shape[0]})'
+            )
+        ids = [hashed_word_ids(str(q), self.word_buckets) for q in prompts]
+        flat = torch.tensor([i for row in ids for i in row], dtype=torch.long, device=p.device)
+        offsets = torch.tensor(
+            [0] + [len(row) for row in ids[:-1]], dtype=torch.long, device=p.device
+        ).cumsum(0)
+        return p + self.words(flat, offsets)
 
-    def forward(self, x: Tensor, text: TextFeatures) -> Tensor:
+    def forward(
+        self, x: Tensor, text: TextFeatures, prompts: Optional[Sequence[str]] = None
+    ) -> Tensor:
         """The bias to add to the heatmap logits.
 
         Args:
@@ -161,6 +220,8 @@ class PromptHeatmapPrior(BaseModule):
                 mmdet3d's BEV maps).
             text (TextFeatures): One prompt per map: tokens ``(B, L, C_t)``, mask ``(B, L)``
                 (at least one valid token per prompt).
+            prompts (Sequence[str], optional): The prompts' text (needed with
+                ``word_buckets``).
 
         Returns:
             Tensor: ``(B, N, H, W)`` logit bias.
@@ -179,7 +240,7 @@ class PromptHeatmapPrior(BaseModule):
                 f'for {x.shape[0]} maps (expected width {self.text_channels})'
             )
         b, _, h, w = x.shape
-        p = self.prompt_vector(text)  # (B, T)
+        p = self.prompt_vector(text, prompts)  # (B, T)
         pos = self.position_encoding(h, w, x.device).to(x.dtype)  # (K, H, W)
         place = self.w_place(p).view(b, self.num_classes, self.num_position)
         bias = torch.einsum('bnk,khw->bnhw', place, pos)
