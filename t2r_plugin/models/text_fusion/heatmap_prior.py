@@ -8,6 +8,7 @@ of per-cell features, with coefficients read from the prompt's tokens::
 
     p          = LayerNorm(max_l MLP(token_l)) [+ Σ_w E[w]]           (B, T)   valid tokens
     bias[c]    = A_c(p) · φ(x, y) + D_c(p) · ψ(F) + b_c(p)             (B, N, H, W)
+                 (each term over the square root of its fan-in)
     heatmap[c] = heatmap[c] + bias[c]
 
 * ``φ`` (fixed, :func:`~t2r_plugin.models.layers.bev_position.bev_position_encoding`): x, y,
@@ -31,6 +32,7 @@ heatmap already fits. It is attached to a detector's head by ``heatmap_prior=dic
 
 from __future__ import annotations
 
+import math
 import re
 import zlib
 from typing import List, Optional, Sequence
@@ -242,8 +244,15 @@ class PromptHeatmapPrior(BaseModule):
         b, _, h, w = x.shape
         p = self.prompt_vector(text, prompts)  # (B, T)
         pos = self.position_encoding(h, w, x.device).to(x.dtype)  # (K, H, W)
+        # Each term divided by the square root of its fan-in (T x K, T x P, T): Adam moves
+        # every weight by about the learning rate per step, so without it one step could move
+        # the bias by tens of logits (the training diverged).
+        t = p.shape[1]
         place = self.w_place(p).view(b, self.num_classes, self.num_position)
-        bias = torch.einsum('bnk,khw->bnhw', place, pos)
+        bias = torch.einsum('bnk,khw->bnhw', place, pos) / math.sqrt(t * self.num_position)
         content = self.w_content(p).view(b, self.num_classes, self.content_channels)
-        bias = bias + torch.einsum('bnp,bphw->bnhw', content, self.content(x))
-        return bias + self.w_bias(p)[:, :, None, None]
+        feats = self.content(x)
+        bias = bias + torch.einsum('bnp,bphw->bnhw', content, feats) / math.sqrt(
+            t * self.content_channels
+        )
+        return bias + self.w_bias(p)[:, :, None, None] / math.sqrt(t)
