@@ -349,7 +349,8 @@ class TextConditionedMixin:
         """The prior's own heatmap loss: its bias alone, against the referents' heatmaps.
 
         The head's target heatmaps (``get_targets``: a Gaussian per referent) and its
-        heatmap loss (``loss_cls``) score ``σ(bias)`` (clipped to [1e-4, 1 - 1e-4]) per task,
+        heatmap loss (``loss_cls``) score ``σ(bias + init_logit)`` (clipped to [1e-4, 1 - 1e-4])
+        per task,
         weighted by ``heatmap_prior.loss_weight``: the prior learns where the prompt's
         referents are, a direct signal beside the one it gets through the summed heatmap.
         """
@@ -365,8 +366,11 @@ class TextConditionedMixin:
         losses = {}
         for task, target in enumerate(heatmaps):
             num_pos = target.eq(1).float().sum().item()
-            # as mmdet3d's clip_sigmoid, without its in-place sigmoid (the bias is a view)
-            pred = biases[0][task].sigmoid().clamp(1e-4, 1 - 1e-4)
+            # as mmdet3d's clip_sigmoid (without its in-place sigmoid: the bias is a view), from
+            # the head's initial logit (-2.19: probability 0.1), not 0, where the zero bias
+            # starts: 0.5 on every background cell made the first losses ~1,000 per task
+            logits = biases[0][task] + self.heatmap_prior.init_logit
+            pred = logits.sigmoid().clamp(1e-4, 1 - 1e-4)
             losses[f'task{task}.loss_heatmap_prior'] = self.heatmap_prior.loss_weight * (
                 head.loss_cls(pred, target, avg_factor=max(num_pos, 1))
             )

@@ -84,9 +84,12 @@ class PromptHeatmapPrior(BaseModule):
         word_buckets (int): Size of a learned table of the prompt's words and word pairs
             (hashed, :func:`hashed_word_ids`), summed into the prompt vector: a word such as
             "left" gets weights of its own from its first occurrence; 0: tokens only.
-        loss_weight (float): Weight of the prior's own heatmap loss in training (its bias
-            alone against the referents' heatmaps, with the head's heatmap loss; computed by
-            ``TextConditioned3DDetector``); 0 trains it only through the summed heatmap.
+        loss_weight (float): Weight of the prior's own heatmap loss in training
+            (``σ(bias + init_logit)`` against the referents' heatmaps, with the head's heatmap
+            loss; computed by ``TextConditioned3DDetector``); 0 trains it only through the
+            summed heatmap.
+        init_logit (float): The logit its own loss adds to the bias (CenterPoint's heatmap
+            init, -2.19: probability 0.1 where the bias is zero).
         norm_cfg (dict): Norm after ``ψ``'s conv.
         act_cfg (dict): Activation after it.
         init_cfg (dict, optional): mmengine init config.
@@ -108,6 +111,7 @@ class PromptHeatmapPrior(BaseModule):
         y_step: float = 1.5,
         word_buckets: int = 0,
         loss_weight: float = 1.0,
+        init_logit: float = -2.19,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
         init_cfg: Optional[dict] = None,
@@ -138,6 +142,7 @@ class PromptHeatmapPrior(BaseModule):
         self.x_step = x_step
         self.y_step = y_step
         self.loss_weight = float(loss_weight)
+        self.init_logit = float(init_logit)
         self.num_position = num_position_channels(pcr, x_step, y_step)
         self.token_mlp = nn.Sequential(
             nn.Linear(text_channels, token_channels),
