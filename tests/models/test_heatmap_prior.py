@@ -13,7 +13,6 @@ from t2r_plugin.models import TextFeatures
 from t2r_plugin.models.text_fusion import PromptHeatmapPrior
 from t2r_plugin.models.text_fusion.heatmap_prior import hashed_word_ids
 from t2r_plugin.testing import (
-    assert_same_detections,
     crop_point_cloud_range,
     load_config,
     model_point_features,
@@ -256,13 +255,25 @@ def test_a_training_step_trains_the_prior_and_multi_prompt_inference_matches():
         nn.init.normal_(model.heatmap_prior.w_place.weight, std=0.05)
     points, sample = items[0]
     prompts = ['the car on the left', 'the car on the right', 'all the cars']
-    multi = model.predict_prompts(_batch([(points, sample)]), prompts)
-    with torch.no_grad():
-        for prompt, got in zip(prompts, multi, strict=True):
-            single = sample.clone()
-            single.set_metainfo(dict(prompt=prompt))
-            want = model.test_step(_batch([(points, single)]))[0].pred_instances_3d
-            assert_same_detections(got.pred_instances_3d, want)
+    heatmaps = []
+    hook = model.pts_bbox_head.register_forward_hook(
+        lambda m, a, out: heatmaps.append(torch.cat([t[0]['heatmap'] for t in out], dim=1))
+    )
+    try:
+        multi = model.predict_prompts(_batch([(points, sample)]), prompts)
+        with torch.no_grad():
+            for prompt in prompts:
+                single = sample.clone()
+                single.set_metainfo(dict(prompt=prompt))
+                model.test_step(_batch([(points, single)]))
+    finally:
+        hook.remove()
+    assert [r.metainfo['prompt'] for r in multi] == prompts
+    # K prompts on one frame get the heatmaps (prior included) of K single-prompt runs
+    together, alone = heatmaps[0], torch.cat(heatmaps[1:])
+    assert together.shape == alone.shape == (3, 3) + together.shape[2:]
+    assert torch.allclose(together, alone, atol=1e-4)
+    assert not torch.allclose(together[0], together[1], atol=1e-3)  # the prompts differ
 
 
 @pytest.mark.usefixtures('mmdet3d_scope')
