@@ -214,9 +214,7 @@ def test_the_prior_is_added_to_every_task_heatmap():
         with torch.no_grad():
             model.predict(data['inputs'], data['data_samples'])
             zero = model.heatmap_prior.w_bias.bias.clone()
-            # b(p) enters over the square root of its fan-in T
-            t = model.heatmap_prior.w_bias.in_features
-            model.heatmap_prior.w_bias.bias.copy_(torch.tensor([0.0, 0.0, 1.5 * t**0.5]))
+            model.heatmap_prior.w_bias.bias.copy_(torch.tensor([0.0, 0.0, 1.5]))
             model.predict(data['inputs'], data['data_samples'])
             model.heatmap_prior.w_bias.bias.copy_(zero)
     finally:

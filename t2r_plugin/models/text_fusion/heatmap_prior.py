@@ -8,7 +8,7 @@ of per-cell features, with coefficients read from the prompt's tokens::
 
     p          = LayerNorm(max_l MLP(token_l)) [+ Σ_w E[w]]           (B, T)   valid tokens
     bias[c]    = A_c(p) · φ(x, y) + D_c(p) · ψ(F) + b_c(p)             (B, N, H, W)
-                 (each term over the square root of its fan-in)
+                 (the first two over the square roots of K and P)
     heatmap[c] = heatmap[c] + bias[c]
 
 * ``φ`` (fixed, :func:`~t2r_plugin.models.layers.bev_position.bev_position_encoding`): x, y,
@@ -249,15 +249,14 @@ class PromptHeatmapPrior(BaseModule):
         b, _, h, w = x.shape
         p = self.prompt_vector(text, prompts)  # (B, T)
         pos = self.position_encoding(h, w, x.device).to(x.dtype)  # (K, H, W)
-        # Each term divided by the square root of its fan-in (T x K, T x P, T): Adam moves
-        # every weight by about the learning rate per step, so without it one step could move
-        # the bias by tens of logits (the training diverged).
-        t = p.shape[1]
+        # The place and content terms over the square root of the number of maps they sum
+        # (K, P): a sum of K maps that each move by the learning rate per Adam step would move
+        # the bias by several logits a step.
         place = self.w_place(p).view(b, self.num_classes, self.num_position)
-        bias = torch.einsum('bnk,khw->bnhw', place, pos) / math.sqrt(t * self.num_position)
+        bias = torch.einsum('bnk,khw->bnhw', place, pos) / math.sqrt(self.num_position)
         content = self.w_content(p).view(b, self.num_classes, self.content_channels)
         feats = self.content(x)
         bias = bias + torch.einsum('bnp,bphw->bnhw', content, feats) / math.sqrt(
-            t * self.content_channels
+            self.content_channels
         )
-        return bias + self.w_bias(p)[:, :, None, None] / math.sqrt(t)
+        return bias + self.w_bias(p)[:, :, None, None]
