@@ -1,20 +1,5 @@
-# T-RadarNet on Talk2Radar Radar5 with the paper's GGF plus a Prompt Heatmap Prior (PHP, not the
-# paper's: issue 26): a prompt-predicted bias on the CenterPoint heatmap logits, linear in every
-# BEV cell's position (x, y, range, azimuth, soft steps) and in a projection of its features, so
-# left/right, depth and motion words raise the heatmap where they hold and lower it elsewhere
-# (t2r_plugin/models/text_fusion/heatmap_prior.py). Measured at demo size in
-# benchmarks/prompt_following.py (configs/demo/*_ggf-php_*); not trained at this size here.
-_base_ = ['./t-radarnet_pillar016_second_dfpn_ggf_minilm_4xb4-cosine-80e_talk2radar-radar5.py']
+# T-RadarNet + Prompt Heatmap Prior (the config without _minilm_) with the offline MiniLM text
+# encoder instead of ALBERT, as every _minilm_ config.
+_base_ = ['./t-radarnet_pillar016_second_dfpn_ggf-php_4xb4-cosine-80e_talk2radar-radar5.py']
 
-model = dict(
-    heatmap_prior=dict(
-        type='PromptHeatmapPrior',
-        point_cloud_range=_base_.point_cloud_range,
-        token_channels=64,
-        content_channels=16,
-        x_step=2.5,
-        y_step=1.5,
-        word_buckets=4096,
-        loss_weight=1.0,
-    )
-)
+model = dict(text_encoder=dict(model_name_or_path=None))  # None: the packaged MiniLM

@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 import torch
 from torch import Tensor
 
-__all__ = ['bev_position_encoding', 'num_position_channels']
+__all__ = ['BEVPositionEncoder', 'bev_position_encoding', 'num_position_channels']
 
 
 def bev_position_encoding(
@@ -63,3 +63,51 @@ def num_position_channels(
 ) -> int:
     """``K`` of :func:`bev_position_encoding` (it does not depend on the grid size)."""
     return bev_position_encoding(1, 1, point_cloud_range, x_step, y_step).shape[0]
+
+
+class BEVPositionEncoder:
+    """:func:`bev_position_encoding` of one range and step size, cached per grid and device.
+
+    A plain object (no parameters or buffers: checkpoints do not change with it).
+
+    Args:
+        point_cloud_range (Sequence[float]): ``[x0, y0, z0, x1, y1, z1]`` (m).
+        x_step (float): Spacing of the soft steps along x (m).
+        y_step (float): The same along y (m).
+        owner (str): The module using it, for the messages.
+
+    Raises:
+        ValueError: A range that is not 6 numbers with x1 > x0 and y1 > y0, or a step <= 0.
+    """
+
+    def __init__(
+        self,
+        point_cloud_range: Sequence[float],
+        x_step: float = 2.5,
+        y_step: float = 1.5,
+        owner: str = 'BEVPositionEncoder',
+    ) -> None:
+        pcr = [float(v) for v in point_cloud_range]
+        if len(pcr) != 6 or pcr[3] <= pcr[0] or pcr[4] <= pcr[1]:
+            raise ValueError(
+                f'{owner}: point_cloud_range must be [x0, y0, z0, x1, y1, z1] with '
+                f'x1 > x0 and y1 > y0, got {list(point_cloud_range)}'
+            )
+        if min(x_step, y_step) <= 0:
+            raise ValueError(f'{owner}: x_step and y_step must be positive, got {(x_step, y_step)}')
+        self.point_cloud_range = pcr
+        self.x_step = x_step
+        self.y_step = y_step
+        self.num_channels = num_position_channels(pcr, x_step, y_step)
+        self._cache: dict = {}
+
+    def __call__(self, height: int, width: int, device: Optional[torch.device] = None) -> Tensor:
+        """The encoding ``(K, H, W)`` of an ``H x W`` map on ``device``."""
+        key = (height, width, str(device))
+        enc = self._cache.get(key)
+        if enc is None:
+            enc = bev_position_encoding(
+                height, width, self.point_cloud_range, self.x_step, self.y_step, device
+            )
+            self._cache[key] = enc
+        return enc

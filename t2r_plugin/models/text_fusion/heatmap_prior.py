@@ -43,7 +43,7 @@ from mmdet3d.registry import MODELS
 from mmengine.model import BaseModule
 from torch import Tensor, nn
 
-from ..layers.bev_position import bev_position_encoding, num_position_channels
+from ..layers.bev_position import BEVPositionEncoder
 from ..text_encoders import TextFeatures
 
 __all__ = ['PromptHeatmapPrior', 'hashed_word_ids']
@@ -117,12 +117,8 @@ class PromptHeatmapPrior(BaseModule):
         init_cfg: Optional[dict] = None,
     ) -> None:
         super().__init__(init_cfg)
-        pcr = [float(v) for v in point_cloud_range]
-        if len(pcr) != 6 or pcr[3] <= pcr[0] or pcr[4] <= pcr[1]:
-            raise ValueError(
-                f'PromptHeatmapPrior: point_cloud_range must be [x0, y0, z0, x1, y1, z1] with '
-                f'x1 > x0 and y1 > y0, got {list(point_cloud_range)}'
-            )
+        self.position = BEVPositionEncoder(point_cloud_range, x_step, y_step, 'PromptHeatmapPrior')
+        pcr = self.position.point_cloud_range
         sizes = (in_channels, text_channels, num_classes, token_channels, content_channels)
         if word_buckets < 0:
             raise ValueError(f'PromptHeatmapPrior: word_buckets must be >= 0, got {word_buckets}')
@@ -143,7 +139,7 @@ class PromptHeatmapPrior(BaseModule):
         self.y_step = y_step
         self.loss_weight = float(loss_weight)
         self.init_logit = float(init_logit)
-        self.num_position = num_position_channels(pcr, x_step, y_step)
+        self.num_position = self.position.num_channels
         self.token_mlp = nn.Sequential(
             nn.Linear(text_channels, token_channels),
             nn.ReLU(inplace=True),
@@ -167,7 +163,6 @@ class PromptHeatmapPrior(BaseModule):
             norm_cfg=norm_cfg,
             act_cfg=act_cfg,
         )
-        self._position_cache: dict = {}
 
     def init_weights(self) -> None:
         """The init of mmengine, then the three coefficient maps at zero: no bias at the start."""
@@ -180,15 +175,8 @@ class PromptHeatmapPrior(BaseModule):
             nn.init.normal_(self.words.weight, std=0.3)
 
     def position_encoding(self, height: int, width: int, device: torch.device) -> Tensor:
-        """``φ`` ``(K, H, W)`` of this module's range, cached per grid and device."""
-        key = (height, width, str(device))
-        enc = self._position_cache.get(key)
-        if enc is None:
-            enc = bev_position_encoding(
-                height, width, self.point_cloud_range, self.x_step, self.y_step, device
-            )
-            self._position_cache[key] = enc
-        return enc
+        """:func:`bev_position_encoding` ``(K, H, W)`` of this module's range, cached."""
+        return self.position(height, width, device)
 
     def prompt_vector(self, text: TextFeatures, prompts: Optional[Sequence[str]] = None) -> Tensor:
         """The prompt vector ``(B, T)``.

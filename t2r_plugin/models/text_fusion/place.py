@@ -36,7 +36,7 @@ from mmcv.cnn import ConvModule
 from mmdet3d.registry import MODELS
 from torch import Tensor, nn
 
-from ..layers.bev_position import bev_position_encoding, num_position_channels
+from ..layers.bev_position import BEVPositionEncoder
 from ..text_encoders import TextFeatures
 from .ggf import GatedGraphFusion
 
@@ -91,12 +91,8 @@ class PlaceGatedFusion(GatedGraphFusion):
         super().__init__(
             in_channels, text_channels, k, graph, text_pool, norm_cfg, act_cfg, init_cfg
         )
-        pcr = [float(v) for v in point_cloud_range]
-        if len(pcr) != 6 or pcr[3] <= pcr[0] or pcr[4] <= pcr[1]:
-            raise ValueError(
-                f'PlaceGatedFusion: point_cloud_range must be [x0, y0, z0, x1, y1, z1] with '
-                f'x1 > x0 and y1 > y0, got {list(point_cloud_range)}'
-            )
+        self.position = BEVPositionEncoder(point_cloud_range, x_step, y_step, 'PlaceGatedFusion')
+        pcr = self.position.point_cloud_range
         sizes = (num_priors, num_heads, token_channels, content_channels, x_step, y_step)
         if min(sizes) <= 0:
             raise ValueError(
@@ -108,7 +104,7 @@ class PlaceGatedFusion(GatedGraphFusion):
         self.content_channels = content_channels
         self.x_step = x_step
         self.y_step = y_step
-        self.num_position = num_position_channels(pcr, x_step, y_step)
+        self.num_position = self.position.num_channels
         self.num_heads = num_heads
         # tokens -> attention-pooled prompt vector p (num_heads x token_channels)
         self.w_token = nn.Linear(text_channels, token_channels)
@@ -127,7 +123,6 @@ class PlaceGatedFusion(GatedGraphFusion):
             act_cfg=act_cfg,
         )
         self.w_prior = nn.Conv2d(num_priors, in_channels, 1)
-        self._position_cache: dict = {}
 
     def init_weights(self) -> None:
         """The init of mmengine, then the prior paths near zero: it starts as a channel gate."""
@@ -139,15 +134,8 @@ class PlaceGatedFusion(GatedGraphFusion):
         nn.init.zeros_(self.w_prior.bias)
 
     def position_encoding(self, height: int, width: int, device: torch.device) -> Tensor:
-        """:func:`bev_position_encoding` of this module's range, cached per grid and device."""
-        key = (height, width, str(device))
-        enc = self._position_cache.get(key)
-        if enc is None:
-            enc = bev_position_encoding(
-                height, width, self.point_cloud_range, self.x_step, self.y_step, device
-            )
-            self._position_cache[key] = enc
-        return enc
+        """:func:`bev_position_encoding` ``(K, H, W)`` of this module's range, cached."""
+        return self.position(height, width, device)
 
     def prompt_vector(self, text: TextFeatures) -> Tensor:
         """Attention pooling of the valid tokens with ``num_heads`` learned queries.
