@@ -393,6 +393,11 @@ def _cleaned(signum, folder_of):
     return check
 
 
+def _terminal_signals() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_SETMASK, [])
+
+
 def _interrupt(ctx, args, signum, started) -> Observed:
     """Start ``t2r ARGS``, send ``signum`` once ``started()`` holds, collect the outcome."""
     ctx.freeze()
@@ -403,6 +408,10 @@ def _interrupt(ctx, args, signum, started) -> Observed:
         text=True,
         cwd=ctx.tmp,
         env=dict(os.environ, PYTHONPATH=str(REPO)),
+        # as a command started from a terminal: SIGINT neither ignored nor blocked, whatever
+        # the test process inherited or an earlier test left (in full `make test` runs the
+        # interrupted synth did not exit within 120 s, while the case alone passes)
+        preexec_fn=_terminal_signals,
     )
     deadline = time.monotonic() + 120
     while not started() and proc.poll() is None and time.monotonic() < deadline:
