@@ -19,6 +19,7 @@ from t2r_plugin.cli import main
 from t2r_plugin.config_files import DEMO_CONFIG, config_file
 from t2r_plugin.errors import InvalidInputError
 from tests import REPO
+from tests.datasets.box_geometry import calib_matrix
 
 SHIPPED = (
     'projects/T-RadarNet/configs/multi_sensor/'
@@ -27,19 +28,6 @@ SHIPPED = (
 CROP = (0.0, -12.8, 25.6, 12.8)
 SENSORS = ('radar_5frames', 'lidar')
 PROMPTS = ['the moving car ahead', 'the pedestrian on the left']
-
-
-def calib_matrix(path):
-    """R0_rect @ Tr_velo_to_cam (4 x 4) parsed from the calib file's text (independently)."""
-    rows = {}
-    for line in open(path):
-        if ':' in line:
-            key, values = line.split(':', 1)
-            rows[key.strip()] = np.array(values.split(), dtype=np.float64)
-    r0, tr = np.eye(4), np.eye(4)
-    r0[:3, :3] = rows['R0_rect'].reshape(3, 3)
-    tr[:3, :4] = rows['Tr_velo_to_cam'].reshape(3, 4)
-    return r0 @ tr
 
 
 @pytest.fixture(scope='module')

@@ -1,5 +1,5 @@
-"""Points in boxes, computed independently of mmdet3d (for checks of transforms and
-converters)."""
+"""Points in boxes and calibration matrices, computed independently of mmdet3d and of our
+KITTI reader (for checks of transforms and converters)."""
 
 import numpy as np
 
@@ -18,3 +18,17 @@ def inside(points, boxes, margin=0.0):
         & (d[..., 2] >= margin)
         & (d[..., 2] <= b[:, 5] - margin)
     )
+
+
+def calib_matrix(path):
+    """R0_rect @ Tr_velo_to_cam (4 x 4), parsed from the calib file's text here (not by
+    t2r_plugin.io.kitti)."""
+    rows = {}
+    for line in open(path):
+        if ':' in line:
+            key, values = line.split(':', 1)
+            rows[key.strip()] = np.array(values.split(), dtype=np.float64)
+    r0, tr = np.eye(4), np.eye(4)
+    r0[:3, :3] = rows['R0_rect'].reshape(3, 3)
+    tr[:3, :4] = rows['Tr_velo_to_cam'].reshape(3, 4)
+    return r0 @ tr

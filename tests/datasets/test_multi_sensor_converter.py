@@ -20,28 +20,16 @@ import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.datasets.multi_sensor_converter import create_multi_sensor_info_files
 from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.safe_load import load_info_file
+from tests import REPO
+from tests.datasets.box_geometry import calib_matrix, inside
 
-REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 SENSORS = ['radar_5frames', 'lidar']
-
-
-def calib_matrix(path):
-    """R0_rect @ Tr_velo_to_cam (4 x 4) parsed from the calib file's text."""
-    rows = {}
-    for line in open(path):
-        if ':' in line:
-            key, values = line.split(':', 1)
-            rows[key.strip()] = np.array(values.split(), dtype=np.float64)
-    r0, tr = np.eye(4), np.eye(4)
-    r0[:3, :3] = rows['R0_rect'].reshape(3, 3)
-    tr[:3, :4] = rows['Tr_velo_to_cam'].reshape(3, 4)
-    return r0 @ tr
 
 
 @pytest.fixture(scope='module')
 def converted(release_root, tmp_path_factory):
     out = tmp_path_factory.mktemp('multi_sensor') / 'infos'
-    env = dict(os.environ, PYTHONPATH=REPO)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
     cmd = [sys.executable, '-m', 't2r_plugin.cli', 'create-data', '--root', release_root.root]
     cmd += ['--sensors', ','.join(SENSORS), '--out', str(out)]
     run = subprocess.run(cmd, capture_output=True, text=True, env=env)
@@ -94,7 +82,6 @@ def test_radar_points_fall_in_the_boxes_of_the_lidar_frame(converted):
             pipeline=pipeline,
         )
     )
-    from tests.datasets.box_geometry import inside
 
     right = wrong = 0
     for i in range(len(dataset)):
@@ -142,7 +129,7 @@ def test_bad_arguments(release_root, tmp_path):
         create_multi_sensor_info_files(release_root.root, ['lidar'], str(tmp_path))
     with pytest.raises(InvalidInputError, match="reference sensor 'radar' is not one of"):
         create_multi_sensor_info_files(release_root.root, SENSORS, str(tmp_path), reference='radar')
-    env = dict(os.environ, PYTHONPATH=REPO)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
     base = [sys.executable, '-m', 't2r_plugin.cli', 'create-data', '--root', release_root.root]
     for extra, message in (
         (['--sensor', 'lidar', '--sensors', 'radar_5frames,lidar'], 'not both'),

@@ -33,7 +33,7 @@ from t2r_plugin.datasets.synthetic.scene import LIDAR_ORIGIN
 from t2r_plugin.io.geometry import camera_box_corners
 from t2r_plugin.io.kitti import read_calib, write_calib
 from t2r_plugin.io.safe_load import load_info_file
-from tests.datasets.box_geometry import inside
+from tests.datasets.box_geometry import calib_matrix, inside
 
 YAW = math.radians(12.0)
 #: The new LiDAR frame: a point p of the synthetic LiDAR frame is R p + t in it.
@@ -48,19 +48,6 @@ def rigid(rotation, translation):
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = rotation, translation
     return m
-
-
-def calib_matrix(path):
-    """R0_rect @ Tr_velo_to_cam (4 x 4) parsed from the calib file's text."""
-    rows = {}
-    for line in open(path):
-        if ':' in line:
-            key, values = line.split(':', 1)
-            rows[key.strip()] = np.array(values.split(), dtype=np.float64)
-    r0, tr = np.eye(4), np.eye(4)
-    r0[:3, :3] = rows['R0_rect'].reshape(3, 3)
-    tr[:3, :4] = rows['Tr_velo_to_cam'].reshape(3, 4)
-    return r0 @ tr
 
 
 @pytest.fixture(scope='module')
