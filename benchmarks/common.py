@@ -123,6 +123,17 @@ def write_json(name: str, result: Dict[str, object], out_dir: Optional[Path] = N
 SENSOR = 'radar_5frames'
 
 
+def work_folder(work_dir: Optional[str]):
+    """``(folder, tmp)``: ``work_dir`` made absolute, or a new temporary folder and its
+    ``TemporaryDirectory`` (to clean up; None for a given ``work_dir``)."""
+    import tempfile
+
+    if work_dir is None:
+        tmp = tempfile.TemporaryDirectory()
+        return tmp.name, tmp
+    return os.path.abspath(work_dir), None
+
+
 def make_synthetic_set(
     root: str,
     frames: int,

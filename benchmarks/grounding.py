@@ -41,14 +41,20 @@ import os
 import os.path as osp
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Dict, List, Optional
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import default_device, machine_info, make_synthetic_set, stack_versions, write_json  # noqa: E402
+from common import (  # noqa: E402
+    default_device,
+    machine_info,
+    make_synthetic_set,
+    stack_versions,
+    work_folder,
+    write_json,
+)
 
 #: Fusion of each text-conditioned variant (None: the text-blind twin).
 FUSIONS = {
@@ -207,12 +213,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     from t2r_plugin.errors import InvalidInputError
 
     start = time.time()
-    tmp = None
-    if args.work_dir is None:
-        tmp = tempfile.TemporaryDirectory()
-        work = tmp.name
-    else:
-        work = osp.abspath(args.work_dir)
+    work, tmp = work_folder(args.work_dir)
     data_root = osp.join(work, 'data')
     t0 = time.time()
     summary = make_synthetic_set(

@@ -36,7 +36,6 @@ import math
 import os
 import os.path as osp
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Dict, List, Optional
@@ -50,6 +49,7 @@ from common import (  # noqa: E402
     medians,
     stack_versions,
     time_interleaved,
+    work_folder,
     write_json,
 )
 
@@ -194,12 +194,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     from t2r_plugin.io.outputs import atomic_write_json
 
     start = time.time()
-    tmp = None
-    if args.work_dir is None:
-        tmp = tempfile.TemporaryDirectory()
-        work = tmp.name
-    else:
-        work = osp.abspath(args.work_dir)
+    work, tmp = work_folder(args.work_dir)
     data_root = osp.join(work, 'data')
     t0 = time.time()
     summary = make_synthetic_set(
