@@ -1,0 +1,147 @@
+"""What the radar measures of motion, per BEV cell: Doppler and the trails of accumulated scans.
+
+A 4D radar gives every point its compensated radial velocity ``v_r_compensated`` (positive:
+moving away), and the accumulated folders (``radar_5frames``: ``time`` = 0, -1, ..., -4 scans)
+show a moving object's earlier returns where it was then. "Approaching", "moving away",
+"stationary", "crossing" and "faster than 5 m/s" are properties of these two quantities, which a
+translation-equivariant backbone may or may not keep in its channels. This operator computes
+them explicitly, for modules that condition on motion
+(:class:`~t2r_plugin.models.text_fusion.PromptHeatmapPrior`). Per cell, over the points within
+a ``kernel x kernel`` window of cells around it (an object's centre cell need not hold a point):
+
+* ``log(1 + n)``: how many points the window holds;
+* the mean compensated radial velocity, its magnitude, and the mean of the points' magnitudes
+  (m/s: a crossing object's returns keep some radial velocity, of either sign over its
+  body, a stationary one's none);
+* the trail velocity: the least-squares slope of the points' x and y against their scan time,
+  in m/s (``scan_period`` s per scan), split into its radial component (along the cell's line of
+  sight, positive away), its tangential magnitude, and its speed. Points of one scan spread
+  over the object's body, so the slope is noisy for small objects; the Doppler channels are
+  exact but radial;
+* whether the window holds any point.
+
+Velocities are divided by ``velocity_scale`` (m/s) so that the channels are about unit size.
+"""
+
+from __future__ import annotations
+
+from typing import List, Optional, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+__all__ = ['NUM_MOTION_CHANNELS', 'radar_motion_map']
+
+#: Channels of :func:`radar_motion_map`.
+NUM_MOTION_CHANNELS = 8
+_MIN_TIME_VARIANCE = 0.1  # scans²: below this a window has (about) one scan, no trail
+
+
+def radar_motion_map(
+    points: Sequence[Optional[Tensor]],
+    point_cloud_range: Sequence[float],
+    height: int,
+    width: int,
+    velocity_column: int = 5,
+    time_column: Optional[int] = 6,
+    scan_period: float = 0.077,
+    kernel: int = 3,
+    velocity_scale: float = 5.0,
+) -> Tensor:
+    """Per-cell Doppler and trail velocity of the radar points of every sample.
+
+    Args:
+        points (Sequence[Tensor]): ``B`` clouds ``(N_i, C)`` (x, y first, metres; rows along y
+            and columns along x of the map, as mmdet3d's ``PointPillarsScatter``); an empty
+            cloud or None gives zeros.
+        point_cloud_range (Sequence[float]): ``[x0, y0, z0, x1, y1, z1]`` (m) the map covers.
+        height (int): Rows ``H``.
+        width (int): Columns ``W``.
+        velocity_column (int): Column of the compensated radial velocity (m/s).
+        time_column (int, optional): Column of the scan time (0, -1, ... scans); None: no trail
+            channels (zeros), e.g. a single-scan folder.
+        scan_period (float): Seconds per scan (VoD's radar: about 13 Hz).
+        kernel (int): Odd window size in cells.
+        velocity_scale (float): Velocities are given in units of this many m/s.
+
+    Returns:
+        Tensor: ``(B, NUM_MOTION_CHANNELS, H, W)``.
+
+    Raises:
+        ValueError: A cloud without the columns, an even or non-positive kernel, or a
+            non-positive scan period or scale.
+    """
+    if kernel < 1 or kernel % 2 == 0:
+        raise ValueError(f'radar_motion_map: kernel must be odd and positive, got {kernel}')
+    if scan_period <= 0 or velocity_scale <= 0:
+        raise ValueError(
+            f'radar_motion_map: scan_period and velocity_scale must be positive, got '
+            f'{scan_period} and {velocity_scale}'
+        )
+    x0, y0, _, x1, y1, _ = (float(v) for v in point_cloud_range)
+    device = next((p.device for p in points if p is not None), torch.device('cpu'))
+    sums: List[Tensor] = []
+    # per cell: n, Σv, Σ|v|, Σt, Σt², Σx, Σy, Σtx, Σty (t in s, x and y in m; float32 keeps the
+    # covariances to ~1e-6 m·s at 50 m)
+    num_sums = 9
+    for i, pts in enumerate(points):
+        canvas = torch.zeros(num_sums, height * width, device=device)
+        if pts is not None and pts.shape[0]:
+            need = max(velocity_column, time_column if time_column is not None else 0)
+            if pts.dim() != 2 or pts.shape[1] <= need:
+                raise ValueError(
+                    f'radar_motion_map: cloud {i} has shape {tuple(pts.shape)}; expected '
+                    f'(N, > {need}) with the radial velocity in column {velocity_column}'
+                    + (f' and the scan time in column {time_column}' if time_column else '')
+                )
+            pts = pts.float()
+            col = torch.floor((pts[:, 0] - x0) / (x1 - x0) * width).long()
+            row = torch.floor((pts[:, 1] - y0) / (y1 - y0) * height).long()
+            keep = (col >= 0) & (col < width) & (row >= 0) & (row < height)
+            keep &= torch.isfinite(pts[:, :2]).all(1) & torch.isfinite(pts[:, velocity_column])
+            pts, col, row = pts[keep], col[keep], row[keep]
+            t = pts[:, time_column] if time_column is not None else torch.zeros_like(pts[:, 0])
+            t = torch.nan_to_num(t) * scan_period
+            x, y, v = pts[:, 0], pts[:, 1], pts[:, velocity_column]
+            values = torch.stack([torch.ones_like(v), v, v.abs(), t, t * t, x, y, t * x, t * y])
+            canvas.index_add_(1, row * width + col, values)
+        sums.append(canvas.view(num_sums, height, width))
+    s = torch.stack(sums)  # (B, 9, H, W)
+    # window sums
+    s = F.avg_pool2d(s, kernel, stride=1, padding=kernel // 2, count_include_pad=True)
+    s = s * (kernel * kernel)
+    n = s[:, 0]
+    safe = n.clamp(min=1.0)
+    mean_v = s[:, 1] / safe
+    mean_abs_v = s[:, 2] / safe
+    mean_t = s[:, 3] / safe
+    var_t = s[:, 4] / safe - mean_t**2
+    cov_x = s[:, 7] / safe - mean_t * s[:, 5] / safe
+    cov_y = s[:, 8] / safe - mean_t * s[:, 6] / safe
+    has_trail = (n >= 2) & (var_t > _MIN_TIME_VARIANCE * scan_period**2)
+    denom = var_t.clamp(min=1e-12)
+    vx = torch.where(has_trail, cov_x / denom, torch.zeros_like(cov_x))
+    vy = torch.where(has_trail, cov_y / denom, torch.zeros_like(cov_y))
+    xs = x0 + (torch.arange(width, device=device, dtype=torch.float32) + 0.5) * (x1 - x0) / width
+    ys = y0 + (torch.arange(height, device=device, dtype=torch.float32) + 0.5) * (y1 - y0) / height
+    gy, gx = torch.meshgrid(ys, xs, indexing='ij')
+    r = torch.hypot(gx, gy).clamp(min=1e-3)
+    ux, uy = gx / r, gy / r
+    radial = vx * ux + vy * uy
+    tangential = (vy * ux - vx * uy).abs()
+    speed = torch.hypot(vx, vy)
+    out = torch.stack(
+        [
+            torch.log1p(n),
+            mean_v / velocity_scale,
+            mean_v.abs() / velocity_scale,
+            mean_abs_v / velocity_scale,
+            radial / velocity_scale,
+            tangential / velocity_scale,
+            speed / velocity_scale,
+            (n > 0).float(),
+        ],
+        dim=1,
+    )
+    return out

@@ -1,0 +1,120 @@
+"""radar_motion_map: the per-cell Doppler and trail velocity, against an independent numpy
+computation on a hand-built cloud, and on the synthetic generator's objects."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from t2r_plugin.models.layers.radar_motion import NUM_MOTION_CHANNELS, radar_motion_map
+from t2r_plugin.datasets.synthetic import synthesize_frame
+
+PCR = [0, -10.0, -3, 20.0, 10.0, 2]  # 1 m cells on a 20 x 20 map
+
+
+def trail(center, velocity, scan_period, scans=5, per_scan=4, v_comp=0.0):
+    """Points of an object moving at ``velocity`` (m/s), ``per_scan`` returns per scan."""
+    rows = []
+    for k in range(scans):
+        cx = center[0] - k * scan_period * velocity[0]
+        cy = center[1] - k * scan_period * velocity[1]
+        for j in range(per_scan):
+            # a fixed spread over the body, the same in every scan
+            rows.append([cx + 0.1 * (j - 1.5), cy + 0.05 * j, 0.5, 1.0, 0.0, v_comp, -k])
+    return np.array(rows, dtype=np.float32)
+
+
+def reference(points, cell_x, cell_y, kernel, scan_period):
+    """The window statistics of one cell by plain numpy (absolute positions)."""
+    col = np.floor((points[:, 0] - PCR[0]) / 1.0).astype(int)
+    row = np.floor((points[:, 1] - PCR[1]) / 1.0).astype(int)
+    h = kernel // 2
+    sel = (np.abs(col - cell_x) <= h) & (np.abs(row - cell_y) <= h)
+    p = points[sel].astype(np.float64)
+    t = p[:, 6] * scan_period
+    vx = np.cov(t, p[:, 0], bias=True)[0, 1] / np.var(t)
+    vy = np.cov(t, p[:, 1], bias=True)[0, 1] / np.var(t)
+    return len(p), p[:, 5].mean(), vx, vy
+
+
+def test_trail_velocity_and_doppler_match_an_independent_computation():
+    period = 0.1
+    pts = trail((10.2, 3.3), (2.0, -4.0), period, v_comp=-1.5)
+    out = radar_motion_map(
+        [torch.from_numpy(pts)], PCR, 20, 20, scan_period=period, kernel=5, velocity_scale=1.0
+    )
+    assert out.shape == (1, NUM_MOTION_CHANNELS, 20, 20)
+    cx, cy = 10, 13  # the cell of the current position (x 10.2, y 3.3)
+    n, v, vx, vy = reference(pts, cx, cy, 5, period)
+    assert math.isclose(vx, 2.0, abs_tol=1e-3) and math.isclose(vy, -4.0, abs_tol=1e-3)
+    cell = out[0, :, cy, cx]
+    assert cell[0].item() == pytest.approx(math.log1p(n))
+    assert cell[1].item() == pytest.approx(v) and cell[2].item() == pytest.approx(abs(v))
+    assert cell[3].item() == pytest.approx(1.5)
+    # radial / tangential split along the cell centre's line of sight
+    ux, uy = (
+        (cx + 0.5) / math.hypot(cx + 0.5, cy - 10 + 0.5),
+        (cy - 10 + 0.5) / math.hypot(cx + 0.5, cy - 10 + 0.5),
+    )
+    assert cell[4].item() == pytest.approx(vx * ux + vy * uy, abs=1e-3)
+    assert cell[5].item() == pytest.approx(abs(vy * ux - vx * uy), abs=1e-3)
+    assert cell[6].item() == pytest.approx(math.hypot(vx, vy), abs=1e-3)
+    assert cell[7].item() == 1.0
+    # velocity_scale divides the velocities, not the count
+    scaled = radar_motion_map([torch.from_numpy(pts)], PCR, 20, 20, scan_period=period, kernel=5)
+    assert torch.allclose(scaled[0, 1:7], out[0, 1:7] / 5.0, atol=1e-6)
+    assert torch.equal(scaled[0, [0, 7]], out[0, [0, 7]])
+
+
+def test_a_static_object_has_no_trail_and_far_cells_are_empty():
+    pts = trail((5.5, -2.5), (0.0, 0.0), 0.077)
+    out = radar_motion_map([torch.from_numpy(pts)], PCR, 20, 20)
+    cell = out[0, :, 7, 5]
+    assert cell[0] > 0 and cell[6].abs() < 1e-4 and cell[1] == 0
+    assert not out[0, :, :, 12:].any()  # no point within the window of those cells
+
+
+def test_empty_none_and_single_scan_clouds_give_zeros_not_errors():
+    empty = torch.zeros(0, 7)
+    out = radar_motion_map([empty, None], PCR, 4, 6)
+    assert out.shape == (2, NUM_MOTION_CHANNELS, 4, 6) and not out.any()
+    single = torch.from_numpy(trail((5.5, 0.5), (3.0, 0.0), 0.077, scans=1))
+    out = radar_motion_map([single], PCR, 20, 20)
+    assert not out[0, 4:7].any()  # one scan: no trail
+    assert out[0, 0].any()
+    # NaN positions are dropped, not propagated
+    bad = single.clone()
+    bad[0, 0] = float('nan')
+    assert torch.isfinite(radar_motion_map([bad], PCR, 20, 20)).all()
+
+
+@pytest.mark.parametrize(
+    'cloud, kw, match',
+    [
+        (torch.zeros(5, 4), {}, r'cloud 0 has shape \(5, 4\)'),
+        (torch.zeros(5, 7), dict(kernel=4), 'kernel'),
+        (torch.zeros(5, 7), dict(scan_period=0.0), 'scan_period'),
+    ],
+)
+def test_bad_input_is_a_clear_error(cloud, kw, match):
+    with pytest.raises(ValueError, match=match):
+        radar_motion_map([cloud], PCR, 4, 4, **kw)
+
+
+def test_the_doppler_channels_tell_the_grammar_s_motion_classes_apart():
+    """On the generator's frames: approaching objects have negative mean Doppler, moving-away
+    ones positive; stationary ones none, crossing ones some (their radial share is not 0)."""
+    pcr = [0, -25.6, -3, 51.2, 25.6, 2]
+    by_motion = {}
+    for index in range(40):
+        frame = synthesize_frame(index, seed=0, sensor='radar_5frames')
+        out = radar_motion_map([torch.from_numpy(frame.points).float()], pcr, 80, 80)
+        for obj in frame.objects:
+            col = int(obj.center[0] / 51.2 * 80)
+            row = int((obj.center[1] + 25.6) / 51.2 * 80)
+            if 0 <= col < 80 and 0 <= row < 80 and out[0, 0, row, col] > 0:
+                by_motion.setdefault(obj.kinematics.motion, []).append(out[0, :, row, col])
+    mean = {m: torch.stack(v).mean(0) for m, v in by_motion.items()}
+    assert mean['approaching'][1] < -0.3 and mean['moving_away'][1] > 0.3
+    assert mean['stationary'][3] < 0.05 < 0.1 < mean['crossing'][3]
