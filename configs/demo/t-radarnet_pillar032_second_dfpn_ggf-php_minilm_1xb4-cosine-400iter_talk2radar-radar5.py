@@ -1,9 +1,11 @@
 # The demo-size T-RadarNet with the paper's GGF plus a Prompt Heatmap Prior (PHP,
 # t2r_plugin/models/text_fusion/heatmap_prior.py): a prompt-predicted bias on the CenterPoint
 # heatmap logits, linear in every BEV cell's position (x, y, range, azimuth, soft steps) and in
-# a projection of its features, so "on the left", "closer than 15 m" and "approaching" raise
-# the heatmap where they hold and lower it elsewhere; GGF's one gate vector per prompt cannot
-# (issue 26, benchmarks/prompt_following.py). GGF is kept as the paper has it.
+# a projection of its features, in soft steps at the lengths and speeds the prompt names
+# ("between 5 and 15 m", "faster than 3 m/s") and in the radar's per-cell Doppler and trail
+# velocity, so "on the left", "closer than 15 m" and "approaching" raise the heatmap where they
+# hold and lower it elsewhere; GGF's one gate vector per prompt cannot (issue 26,
+# benchmarks/prompt_following.py). GGF is kept as the paper has it.
 _base_ = ['./t-radarnet_pillar032_second_dfpn_ggf_minilm_1xb4-cosine-400iter_talk2radar-radar5.py']
 
 model = dict(
@@ -15,6 +17,9 @@ model = dict(
         x_step=2.5,
         y_step=1.5,
         word_buckets=4096,
+        quantity_buckets=1024,
+        # radar columns x, y, z, RCS, v_r, v_r_compensated, time (scans)
+        motion_map=dict(velocity_column=5, time_column=6, scan_period=0.077, kernel=3),
         loss_weight=1.0,
     )
 )

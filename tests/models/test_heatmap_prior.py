@@ -98,6 +98,12 @@ def test_word_table_reads_the_prompts_words():
     loss = prior(x, text, ['left', 'right']).sum()
     loss.backward()
     assert prior.words.weight.grad.abs().sum() > 0
+    # each word's own coefficients: zero at the start, a gradient on the rows of the words
+    # of the prompts only
+    grad = prior.word_coefficients.weight.grad
+    assert not prior.word_coefficients.weight.any() and grad.abs().sum() > 0
+    used = set(hashed_word_ids('left', 64) + hashed_word_ids('right', 64))
+    assert {int(i) for i in grad.abs().sum(1).nonzero()} == used
 
 
 @pytest.mark.parametrize(
@@ -110,6 +116,9 @@ def test_word_table_reads_the_prompts_words():
         (dict(x_step=0), 'positive'),
         (dict(loss_weight=-1.0), 'loss_weight'),
         (dict(word_buckets=-1), 'word_buckets'),
+        (dict(quantity_buckets=-1), 'quantity_buckets'),
+        (dict(max_quantities=0), 'max_quantities'),
+        (dict(motion_map=dict(kernel=2)), 'kernel'),
     ],
 )
 def test_bad_arguments_are_clear_errors(kw, match):
@@ -168,6 +177,101 @@ def test_place_prior_moves_the_answer_between_left_and_right_prompts():
     assert logits[1][right] > logits[1][left] + 2.0  # "right": the right object
 
 
+def _two_objects(c, h, w, first, second):
+    """One feature blob at two cells (row, col): a 1x1 head scores both alike."""
+    x = torch.zeros(1, c, h, w)
+    blob = torch.randn(c, generator=torch.Generator().manual_seed(0)).abs() + 0.5
+    for cell in (first, second):
+        x[0, :, cell[0], cell[1]] = blob
+    return x.expand(2, -1, -1, -1).contiguous()
+
+
+def _fit(prior, x, text, prompts, targets, points=None, steps=100):
+    """Fit ``prior`` plus a 1x1 head to put each prompt's answer on its target cell."""
+    c, h, w = x.shape[1:]
+    head = nn.Conv2d(c, 1, 1)
+    target = torch.zeros(2, 1, h, w)
+    weight = torch.ones_like(target)
+    for i, cell in enumerate(targets):
+        target[i, 0, cell[0], cell[1]] = 1
+        for other in targets:
+            weight[:, :, other[0], other[1]] = 50.0  # the object cells dominate the loss
+    opt = torch.optim.Adam(list(prior.parameters()) + list(head.parameters()), lr=0.02)
+    prior.train()
+    for _ in range(steps):
+        logits = head(x) + prior(x, text, prompts, points)
+        loss = nn.functional.binary_cross_entropy_with_logits(logits, target, weight=weight)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    prior.eval()
+    with torch.no_grad():
+        return head(x)[:, 0], (head(x) + prior(x, text, prompts, points))[:, 0]
+
+
+def test_quantity_steps_move_the_answer_between_depth_bands_they_never_saw():
+    """Trained on "between 5 and 15 m" / "between 25 and 40 m" with the same tokens, the
+    prior puts "between 25 and 40 m" on the far object; the number terms read the value, so
+    the same words at values it never saw ("between 2 and 9 m" vs "between 30 and 45 m") move
+    the answer too. Cells are 3.2 m: col 3 is x = 11.2 m, col 10 x = 33.6 m."""
+    torch.manual_seed(0)
+    c, h, w = 8, 16, 16
+    near, far = (8, 3), (8, 10)
+    x = _two_objects(c, h, w, near, far)
+    text = random_text_features(1).index_select(torch.tensor([0, 0]))
+    prior = build(n=1, quantity_buckets=64, norm_cfg=dict(type='GN', num_groups=1))
+    for layer in (prior.w_place, prior.w_content):  # number terms only
+        layer.requires_grad_(False)
+    prompts = ['the cars between 5 and 15 m away', 'the cars between 25 and 40 m away']
+    plain, logits = _fit(prior, x, text, prompts, [near, far])
+    assert plain[0][near] == pytest.approx(plain[0][far].item(), abs=1e-5)
+    assert logits[0][near] > logits[0][far] + 2.0
+    assert logits[1][far] > logits[1][near] + 2.0
+    with torch.no_grad():
+        unseen = prior(
+            x, text, ['the cars between 2 and 9 m away', 'the cars between 30 and 45 m away']
+        )
+    assert unseen[0, 0][near] > unseen[0, 0][far] and unseen[1, 0][far] > unseen[1, 0][near]
+    assert prior.quantity_context.weight.requires_grad
+    with pytest.raises(ValueError, match='needs the\s+prompts'):
+        prior(x, text)
+
+
+def test_motion_map_moves_the_answer_between_approaching_and_moving_away():
+    """Two objects alike in every feature and mirrored in position, one approaching (Doppler
+    -4 m/s), one moving away (+4 m/s): with the radar motion map, "approaching" picks the
+    first and "moving away" the second; without the points it is a clear error."""
+    torch.manual_seed(0)
+    c, h, w = 8, 16, 16
+    a, b = (12, 8), (3, 8)  # rows along y: y = +9.6 m and -9.6 m, x = 27.2 m
+    x = _two_objects(c, h, w, a, b)
+    tokens = torch.zeros(2, 2, 16)
+    tokens[0, :, 0] = 1.0
+    tokens[1, :, 1] = 1.0
+    text = TextFeatures(tokens, torch.ones(2, 2, dtype=torch.bool), tokens.mean(1))
+
+    def cloud(y, v):
+        pts = torch.zeros(6, 7)
+        pts[:, 0] = 27.2 + torch.linspace(-0.5, 0.5, 6)
+        pts[:, 1] = y
+        pts[:, 5] = v
+        pts[:, 6] = -(torch.arange(6) % 3).float()
+        return pts
+
+    frame = torch.cat([cloud(9.6, -4.0), cloud(-9.6, 4.0)])
+    prior = build(n=1, motion_map=dict(kernel=3), norm_cfg=dict(type='GN', num_groups=1))
+    for layer in (prior.w_place, prior.w_content):  # the motion terms only
+        layer.requires_grad_(False)
+    prompts = ['the cars approaching us', 'the cars moving away from us']
+    _plain, logits = _fit(prior, x, text, prompts, [a, b], points=[frame, frame])
+    assert logits[0][a] > logits[0][b] + 2.0
+    assert logits[1][b] > logits[1][a] + 2.0
+    with pytest.raises(ValueError, match='one radar cloud per map'):
+        prior(x, text, prompts)
+    with pytest.raises(ValueError, match='cloud 0 has shape'):
+        prior(x, text, prompts, [torch.zeros(3, 4), torch.zeros(3, 4)])
+
+
 # ------------------------------------------------------------------ attached to a detector
 _BUILT = {}
 
@@ -178,7 +282,11 @@ def detector():
         cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
         pcr = crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
         cfg.model.heatmap_prior = dict(
-            type='PromptHeatmapPrior', point_cloud_range=pcr, word_buckets=256
+            type='PromptHeatmapPrior',
+            point_cloud_range=pcr,
+            word_buckets=256,
+            quantity_buckets=64,
+            motion_map=dict(velocity_column=5, time_column=6),
         )
         torch.manual_seed(0)
         model = MODELS.build(cfg.model)

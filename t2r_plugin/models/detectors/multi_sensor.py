@@ -36,7 +36,7 @@ from mmdet3d.registry import MODELS
 from mmdet3d.structures import Det3DDataSample
 from torch import Tensor, nn
 
-from .text_conditioned import TextConditionedMixin, _TextContext
+from .text_conditioned import TextConditionedMixin
 
 #: Input keys of the non-reference sensors: ``points_<sensor>`` and ``voxels_<sensor>``.
 POINTS_PREFIX = 'points_'
@@ -274,7 +274,7 @@ class MultiSensorMixin:
         if ctx.frame_index is not None:  # K prompts on few frames: expand, then no re-indexing
             maps = {s: m.index_select(0, ctx.frame_index) for s, m in maps.items()}
             valid = valid.index_select(0, ctx.frame_index)
-            self._text_context = _TextContext(ctx.text, None, ctx.prompts)
+            self._text_context = ctx.expanded()
         return self.sensor_fusion(maps, valid, ctx.text)
 
     def extract_feat(self, batch_inputs_dict: dict, *args, **kwargs):

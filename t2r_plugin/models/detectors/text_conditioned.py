@@ -77,6 +77,8 @@ class _TextContext:
         frame_index: ``(K,)`` long, the BEV map of each prompt; None: prompt i reads map i.
         prompts: The K prompts themselves (modules that read their words, e.g. the heatmap
             prior's word embeddings).
+        inputs: The detector's inputs of the call (``points``, ...), one entry per frame, for
+            modules that read the points themselves (the heatmap prior's radar motion map).
     """
 
     def __init__(
@@ -84,10 +86,34 @@ class _TextContext:
         text: TextFeatures,
         frame_index: Optional[Tensor],
         prompts: Optional[List[str]] = None,
+        inputs: Optional[dict] = None,
     ) -> None:
         self.text = text
         self.frame_index = frame_index
         self.prompts = prompts
+        self.inputs = inputs
+
+    def points_per_prompt(self, key: str = 'points') -> Optional[List[Tensor]]:
+        """The clouds ``inputs[key]`` of every prompt's frame (None without them)."""
+        if self.inputs is None or self.inputs.get(key) is None:
+            return None
+        clouds = list(self.inputs[key])
+        if self.frame_index is None:
+            return clouds
+        return [clouds[i] for i in self.frame_index.tolist()]
+
+    def expanded(self) -> '_TextContext':
+        """The same context with one frame per prompt (the point clouds indexed already)."""
+        if self.frame_index is None:
+            return self
+        inputs = None
+        if self.inputs is not None:
+            inputs = {
+                k: self.points_per_prompt(k)
+                for k, v in self.inputs.items()
+                if k.startswith('points') and isinstance(v, (list, tuple))
+            }
+        return _TextContext(self.text, None, self.prompts, inputs)
 
 
 class TextConditionedMixin:
@@ -209,8 +235,12 @@ class TextConditionedMixin:
                 f'them); wrap the call in `with model.text_conditioning(data_samples):`'
             )
         feats = args[0] if isinstance(args[0], (list, tuple)) else [args[0]]
+        prior = self.heatmap_prior
+        points = None
+        if prior.motion_map is not None:
+            points = ctx.points_per_prompt(prior.motion_points_key)
         biases = [
-            self.heatmap_prior(f, ctx.text, ctx.prompts).split(self._prior_task_classes, dim=1)
+            prior(f, ctx.text, ctx.prompts, points).split(self._prior_task_classes, dim=1)
             for f in feats
         ]
         if self.training:  # for the prior's own loss (`_heatmap_prior_loss`)
@@ -257,7 +287,10 @@ class TextConditionedMixin:
 
     @contextlib.contextmanager
     def text_conditioning(
-        self, batch_data_samples: Sequence[Det3DDataSample], frame_index: Optional[Tensor] = None
+        self,
+        batch_data_samples: Sequence[Det3DDataSample],
+        frame_index: Optional[Tensor] = None,
+        inputs: Optional[dict] = None,
     ) -> Iterator[TextFeatures]:
         """Encode the samples' prompts and make the backbone hook fuse them while active.
 
@@ -265,6 +298,8 @@ class TextConditionedMixin:
             batch_data_samples: Samples carrying the prompts (K of them).
             frame_index: ``(K,)`` long, which backbone output (BEV map) each prompt reads;
                 None: prompt i reads map i.
+            inputs: The detector's inputs (``points``, ...) of the frames, for modules that
+                read the points (the heatmap prior's motion map).
 
         Yields:
             The prompt features (tokens ``(K, L, C_t)``).
@@ -276,7 +311,7 @@ class TextConditionedMixin:
             raise RuntimeError(f'{type(self).__name__}: nested text conditioning')
         prompts = self.prompts_of(batch_data_samples)
         text = self.text_encoder(prompts)
-        self._text_context = _TextContext(text, frame_index, prompts)
+        self._text_context = _TextContext(text, frame_index, prompts, inputs)
         try:
             yield text
         finally:
@@ -339,7 +374,7 @@ class TextConditionedMixin:
     # ------------------------------------------------------------------ detector API
     def loss(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample], **kwargs):
         """The stock detector's ``loss`` with the samples' prompts fused into the backbone."""
-        with self.text_conditioning(batch_data_samples):
+        with self.text_conditioning(batch_data_samples, inputs=batch_inputs_dict):
             losses = super().loss(batch_inputs_dict, batch_data_samples, **kwargs)
         if self.heatmap_prior is not None and self.heatmap_prior.loss_weight > 0:
             losses.update(self._heatmap_prior_loss(batch_data_samples))
@@ -378,7 +413,7 @@ class TextConditionedMixin:
 
     def predict(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample], **kwargs):
         """The stock detector's ``predict`` with the samples' prompts fused into the backbone."""
-        with self.text_conditioning(batch_data_samples):
+        with self.text_conditioning(batch_data_samples, inputs=batch_inputs_dict):
             return super().predict(batch_inputs_dict, batch_data_samples, **kwargs)
 
     def _forward(
@@ -389,7 +424,7 @@ class TextConditionedMixin:
     ):
         """The stock detector's tensor mode with the samples' prompts fused in."""
         # Tensor mode as the stock detector has it (mmdet3d's MVX detectors have none).
-        with self.text_conditioning(batch_data_samples):
+        with self.text_conditioning(batch_data_samples, inputs=batch_inputs_dict):
             return super()._forward(batch_inputs_dict, batch_data_samples, **kwargs)
 
     @torch.no_grad()
@@ -430,7 +465,7 @@ class TextConditionedMixin:
         frame_index = torch.zeros(
             len(prompts), dtype=torch.long, device=next(self.parameters()).device
         )
-        with self.text_conditioning(per_prompt, frame_index):
+        with self.text_conditioning(per_prompt, frame_index, inputs):
             return super().predict(inputs, per_prompt)
 
 

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import re
 import zlib
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 import torch
 from mmcv.cnn import ConvModule
@@ -44,7 +44,9 @@ from mmengine.model import BaseModule
 from torch import Tensor, nn
 
 from ..layers.bev_position import BEVPositionEncoder
+from ..layers.radar_motion import NUM_MOTION_CHANNELS, radar_motion_map
 from ..text_encoders import TextFeatures
+from .quantities import prompt_quantities
 
 __all__ = ['PromptHeatmapPrior', 'hashed_word_ids']
 
@@ -84,6 +86,23 @@ class PromptHeatmapPrior(BaseModule):
         word_buckets (int): Size of a learned table of the prompt's words and word pairs
             (hashed, :func:`hashed_word_ids`), summed into the prompt vector: a word such as
             "left" gets weights of its own from its first occurrence; 0: tokens only.
+        quantity_buckets (int): Size of a learned table of the contexts of the prompt's lengths
+            and speeds (:func:`~.quantities.prompt_quantities`: "between 5", "and 15",
+            "faster than"); each quantity ``n`` then adds a bias linear in soft steps at ``n``
+            of the cell's forward distance and range (and, with ``motion_map``, of its Doppler
+            and trail speeds), with coefficients read from its context plus the prompt
+            vector: "between 10 and 20 m" and "5 to 15 m" are the same two bounds at other
+            values. 0: no quantities.
+        max_quantities (int): Quantities read per prompt (the first ones).
+        length_softness (float): Width (m) of the soft steps of lengths.
+        speed_softness (float): Width (m/s) of the soft steps of speeds.
+        motion_map (dict, optional): Keyword arguments of
+            :func:`~t2r_plugin.models.layers.radar_motion.radar_motion_map` (``velocity_column``,
+            ``time_column``, ``scan_period``, ``kernel``, ``velocity_scale``) plus
+            ``points_key``, the entry of the detector's inputs with the radar points (default
+            ``'points'``; ``'points_<sensor>'`` in a multi-sensor detector): the per-cell
+            Doppler and trail velocity of the radar, a further set of per-cell features with
+            coefficients read from the prompt ("approaching", "standing still"). None: off.
         loss_weight (float): Weight of the prior's own heatmap loss in training
             (``σ(bias + init_logit)`` against the referents' heatmaps, with the head's heatmap
             loss; computed by ``TextConditioned3DDetector``); 0 trains it only through the
@@ -110,6 +129,11 @@ class PromptHeatmapPrior(BaseModule):
         x_step: float = 2.5,
         y_step: float = 1.5,
         word_buckets: int = 0,
+        quantity_buckets: int = 0,
+        max_quantities: int = 4,
+        length_softness: float = 1.0,
+        speed_softness: float = 0.5,
+        motion_map: Optional[dict] = None,
         loss_weight: float = 1.0,
         init_logit: float = -2.19,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
@@ -120,8 +144,16 @@ class PromptHeatmapPrior(BaseModule):
         self.position = BEVPositionEncoder(point_cloud_range, x_step, y_step, 'PromptHeatmapPrior')
         pcr = self.position.point_cloud_range
         sizes = (in_channels, text_channels, num_classes, token_channels, content_channels)
-        if word_buckets < 0:
-            raise ValueError(f'PromptHeatmapPrior: word_buckets must be >= 0, got {word_buckets}')
+        if word_buckets < 0 or quantity_buckets < 0:
+            raise ValueError(
+                f'PromptHeatmapPrior: word_buckets and quantity_buckets must be >= 0, got '
+                f'{word_buckets} and {quantity_buckets}'
+            )
+        if max_quantities < 1 or min(length_softness, speed_softness) <= 0:
+            raise ValueError(
+                f'PromptHeatmapPrior: max_quantities must be >= 1 and the softnesses positive, '
+                f'got {max_quantities}, {length_softness}, {speed_softness}'
+            )
         if loss_weight < 0:
             raise ValueError(f'PromptHeatmapPrior: loss_weight must be >= 0, got {loss_weight}')
         if min(sizes) <= 0 or min(x_step, y_step) <= 0:
@@ -152,6 +184,35 @@ class PromptHeatmapPrior(BaseModule):
         self.words = (
             nn.EmbeddingBag(word_buckets, token_channels, mode='sum') if word_buckets else None
         )
+        self.motion_map = None
+        if motion_map is not None:
+            self.motion_map = dict(motion_map)
+            self.motion_points_key = self.motion_map.pop('points_key', 'points')
+            # fail at build time on a bad option, not at the first batch
+            radar_motion_map([None], pcr, 1, 1, **self.motion_map)
+            self.w_motion = nn.Linear(token_channels, num_classes * NUM_MOTION_CHANNELS)
+        self.quantity_buckets = quantity_buckets
+        self.max_quantities = max_quantities
+        self.length_softness = float(length_softness)
+        self.speed_softness = float(speed_softness)
+        # per quantity: steps of forward distance and range; with the motion map also of the
+        # mean Doppler magnitude and the trail speed
+        self.num_quantity_features = 2 + (2 if self.motion_map is not None else 0)
+        if quantity_buckets:
+            self.quantity_context = nn.EmbeddingBag(quantity_buckets, token_channels, mode='sum')
+            self.w_quantity = nn.Linear(token_channels, num_classes * self.num_quantity_features)
+        if word_buckets:
+            # each word's own coefficients of the place (and motion) maps: a word's rows get a
+            # gradient only from the prompts that hold it, so "left" learns from every "left"
+            # prompt undisturbed by the others (the dense maps below are shared by all words)
+            num_direct = self.num_position + (NUM_MOTION_CHANNELS if self.motion_map else 0)
+            self.word_coefficients = nn.EmbeddingBag(
+                word_buckets, num_classes * num_direct, mode='sum'
+            )
+        if quantity_buckets:
+            self.quantity_coefficients = nn.EmbeddingBag(
+                quantity_buckets, num_classes * self.num_quantity_features, mode='sum'
+            )
         self.w_place = nn.Linear(token_channels, num_classes * self.num_position)
         self.w_content = nn.Linear(token_channels, num_classes * content_channels)
         self.w_bias = nn.Linear(token_channels, num_classes)
@@ -167,7 +228,16 @@ class PromptHeatmapPrior(BaseModule):
     def init_weights(self) -> None:
         """The init of mmengine, then the three coefficient maps at zero: no bias at the start."""
         super().init_weights()
-        for layer in (self.w_place, self.w_content, self.w_bias):
+        layers = [self.w_place, self.w_content, self.w_bias]
+        if self.motion_map is not None:
+            layers.append(self.w_motion)
+        if self.quantity_buckets:
+            layers.append(self.w_quantity)
+            nn.init.normal_(self.quantity_context.weight, std=0.3)
+            nn.init.zeros_(self.quantity_coefficients.weight)
+        if self.words is not None:
+            nn.init.zeros_(self.word_coefficients.weight)
+        for layer in layers:
             nn.init.zeros_(layer.weight)
             nn.init.zeros_(layer.bias)
         if self.words is not None:
@@ -198,15 +268,23 @@ class PromptHeatmapPrior(BaseModule):
                 f'themselves, one per map (got {None if prompts is None else len(prompts)} '
                 f'for {p.shape[0]})'
             )
+        return p + self.words(*self._word_bags(prompts, p.device))
+
+    def _word_bags(self, prompts: Sequence[str], device: torch.device) -> Tuple[Tensor, Tensor]:
+        """The prompts' word ids, flat, and the offset of each prompt's (for EmbeddingBag)."""
         ids = [hashed_word_ids(str(q), self.word_buckets) for q in prompts]
-        flat = torch.tensor([i for row in ids for i in row], dtype=torch.long, device=p.device)
+        flat = torch.tensor([i for row in ids for i in row], dtype=torch.long, device=device)
         offsets = torch.tensor(
-            [0] + [len(row) for row in ids[:-1]], dtype=torch.long, device=p.device
+            [0] + [len(row) for row in ids[:-1]], dtype=torch.long, device=device
         ).cumsum(0)
-        return p + self.words(flat, offsets)
+        return flat, offsets
 
     def forward(
-        self, x: Tensor, text: TextFeatures, prompts: Optional[Sequence[str]] = None
+        self,
+        x: Tensor,
+        text: TextFeatures,
+        prompts: Optional[Sequence[str]] = None,
+        points: Optional[Sequence[Optional[Tensor]]] = None,
     ) -> Tensor:
         """The bias to add to the heatmap logits.
 
@@ -216,13 +294,16 @@ class PromptHeatmapPrior(BaseModule):
             text (TextFeatures): One prompt per map: tokens ``(B, L, C_t)``, mask ``(B, L)``
                 (at least one valid token per prompt).
             prompts (Sequence[str], optional): The prompts' text (needed with
-                ``word_buckets``).
+                ``word_buckets`` or ``quantity_buckets``).
+            points (Sequence[Tensor], optional): One radar cloud ``(N_i, F)`` per map (needed
+                with ``motion_map``).
 
         Returns:
             Tensor: ``(B, N, H, W)`` logit bias.
 
         Raises:
-            ValueError: Shapes that do not match the module or each other.
+            ValueError: Shapes that do not match the module or each other, or missing
+                prompts or points.
         """
         if x.dim() != 4 or x.shape[1] != self.in_channels:
             raise ValueError(
@@ -241,10 +322,95 @@ class PromptHeatmapPrior(BaseModule):
         # (K, P): a sum of K maps that each move by the learning rate per Adam step would move
         # the bias by several logits a step.
         place = self.w_place(p).view(b, self.num_classes, self.num_position)
+        direct = None
+        if self.words is not None:  # each word's own coefficients, not divided by sqrt(K)
+            direct = self.word_coefficients(*self._word_bags(prompts, p.device))
+            direct = direct.view(b, self.num_classes, -1)
+            place = place + direct[:, :, : self.num_position] * math.sqrt(self.num_position)
         bias = torch.einsum('bnk,khw->bnhw', place, pos) / math.sqrt(self.num_position)
         content = self.w_content(p).view(b, self.num_classes, self.content_channels)
         feats = self.content(x)
         bias = bias + torch.einsum('bnp,bphw->bnhw', content, feats) / math.sqrt(
             self.content_channels
         )
+        motion = None
+        if self.motion_map is not None:
+            if points is None or len(points) != b:
+                raise ValueError(
+                    f'PromptHeatmapPrior: motion_map needs one radar cloud per map (inputs '
+                    f'{self.motion_points_key!r}), got '
+                    f'{None if points is None else len(points)} for {b}'
+                )
+            motion = radar_motion_map(points, self.point_cloud_range, h, w, **self.motion_map)
+            motion = motion.to(device=x.device, dtype=x.dtype)  # (B, M, H, W)
+            coef = self.w_motion(p).view(b, self.num_classes, NUM_MOTION_CHANNELS)
+            if direct is not None:
+                coef = coef + direct[:, :, self.num_position :] * math.sqrt(NUM_MOTION_CHANNELS)
+            bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, motion) / math.sqrt(
+                NUM_MOTION_CHANNELS
+            )
+        if self.quantity_buckets:
+            bias = bias + self._quantity_bias(p, prompts, motion, h, w)
         return bias + self.w_bias(p)[:, :, None, None]
+
+    def _metric_grid(self, height: int, width: int, device: torch.device) -> Tensor:
+        """``(2, H, W)`` forward distance x and range of every cell centre (m)."""
+        x0, y0, _, x1, y1, _ = self.point_cloud_range
+        xs = x0 + (torch.arange(width, device=device) + 0.5) * (x1 - x0) / width
+        ys = y0 + (torch.arange(height, device=device) + 0.5) * (y1 - y0) / height
+        gy, gx = torch.meshgrid(ys.float(), xs.float(), indexing='ij')
+        return torch.stack([gx, torch.hypot(gx, gy)])
+
+    def _quantity_bias(
+        self,
+        p: Tensor,
+        prompts: Optional[Sequence[str]],
+        motion: Optional[Tensor],
+        height: int,
+        width: int,
+    ) -> Tensor:
+        """``(B, N, H, W)``: the sum over every prompt's quantities of their soft-step terms."""
+        b = p.shape[0]
+        if prompts is None or len(prompts) != b:
+            raise ValueError(
+                f'PromptHeatmapPrior: quantity_buckets={self.quantity_buckets} needs the '
+                f'prompts themselves, one per map (got '
+                f'{None if prompts is None else len(prompts)} for {b})'
+            )
+        rows, values, ids, offsets = [], [], [], []
+        for i, prompt in enumerate(prompts):
+            for q in prompt_quantities(str(prompt), self.max_quantities):
+                rows.append(i)
+                values.append(q.value)
+                offsets.append(len(ids))
+                ids.extend(zlib.crc32(c.encode()) % self.quantity_buckets for c in q.context)
+        out = p.new_zeros(b, self.num_classes, height, width)
+        if not rows:
+            return out
+        dev = p.device
+        rows_t = torch.tensor(rows, dtype=torch.long, device=dev)
+        value = torch.tensor(values, dtype=p.dtype, device=dev)[:, None, None]  # (Q, 1, 1)
+        ids_t = torch.tensor(ids, dtype=torch.long, device=dev)
+        offsets_t = torch.tensor(offsets, dtype=torch.long, device=dev)
+        ctx = self.quantity_context(ids_t, offsets_t)
+        ctx = ctx + p.index_select(0, rows_t)  # (Q, T): the words around it and the prompt
+        coef = self.w_quantity(ctx).view(len(rows), self.num_classes, self.num_quantity_features)
+        # the contexts' own coefficients, not divided by sqrt(F) (as the words' above)
+        direct = self.quantity_coefficients(ids_t, offsets_t).view_as(coef)
+        coef = coef + direct * math.sqrt(self.num_quantity_features)
+        grid = self._metric_grid(height, width, dev).to(p.dtype)  # (2, H, W)
+        steps = [
+            torch.sigmoid((grid[0] - value) / self.length_softness),
+            torch.sigmoid((grid[1] - value) / self.length_softness),
+        ]
+        if motion is not None:
+            scale = float(self.motion_map.get('velocity_scale', 5.0))
+            m = motion.index_select(0, rows_t) * scale  # m/s
+            # mean Doppler magnitude and trail speed (channels of radar_motion_map)
+            steps.append(torch.sigmoid((m[:, 3] - value) / self.speed_softness))
+            steps.append(torch.sigmoid((m[:, 6] - value) / self.speed_softness))
+        feats = torch.stack(
+            [s.expand(len(rows), height, width) for s in steps], dim=1
+        )  # (Q, F, H, W)
+        per_q = torch.einsum('qnf,qfhw->qnhw', coef, feats) / math.sqrt(self.num_quantity_features)
+        return out.index_add(0, rows_t, per_q)
