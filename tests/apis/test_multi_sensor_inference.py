@@ -314,3 +314,63 @@ def test_early_fusion_reports_the_sensors_flagged_in_its_cloud(ms_frame):
     assert out[0]['sensors_used'] == ['lidar']
     with pytest.raises(InvalidInputError, match="no points of sensor 'radar_5frames'"):
         inferencer({'lidar': ms_frame['points']['lidar']}, PROMPTS[0])
+
+
+@pytest.fixture(scope='module')
+def ef_model(tmp_path_factory) -> tuple:
+    """``(config file, checkpoint)`` of the shipped early-fusion config (offline MiniLM),
+    cropped as :func:`ms_config`, with initialised weights (seed 0)."""
+    import torch
+    from mmdet3d.registry import MODELS
+    from mmengine.registry import init_default_scope
+    from mmengine.runner import save_checkpoint
+
+    from t2r_plugin.testing import crop_point_cloud_range, load_config
+
+    shipped = REPO / SHIPPED.replace('text-routed', 'early-fusion')
+    cfg = load_config(shipped)
+    crop_point_cloud_range(cfg.model, CROP, fast_test=True)
+    cfg.model.pts_bbox_head.separate_head.dcn_config.type = 'DCNTorch'
+    tmp = tmp_path_factory.mktemp('ef_infer')
+    path = tmp / 'ef.py'
+    path.write_text(
+        f'_base_ = [{str(shipped)!r}]\nmodel = dict(_delete_=True, **{cfg.model.to_dict()!r})\n'
+    )
+    init_default_scope('mmdet3d')
+    torch.manual_seed(0)
+    model = MODELS.build(load_config(path).model)
+    model.init_weights()
+    meta = dict(dataset_meta=dict(classes=('Pedestrian', 'Cyclist', 'Car')))
+    save_checkpoint(dict(state_dict=model.state_dict(), meta=meta), str(tmp / 'ef.pth'))
+    return str(path), str(tmp / 'ef.pth')
+
+
+def test_t2r_infer_early_fusion_with_two_sensors_and_with_one_missing(
+    ef_model, ms_frame, tmp_path, capsys
+):
+    """The early-fusion config through the command: both clouds answered, reported and drawn
+    (the picture's camera view and BEV, the page's two layers); a sensor left out is one line
+    naming it (its test pipeline needs both), exit status 2 and no picture."""
+    from PIL import Image
+
+    cfg, ckpt = ef_model
+    show, page = tmp_path / 'answer.png', tmp_path / 'answer.html'
+    args = infer_args(cfg, ckpt, ms_frame) + ['--json', str(tmp_path / 'out.json')]
+    args += ['--image', ms_frame['image'], '--show', str(show), '--html', str(page)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert 'sensors used: radar_5frames, lidar' in out
+    assert json.loads((tmp_path / 'out.json').read_text())[0]['sensors_used'] == list(SENSORS)
+    with Image.open(show) as img:
+        assert img.size[0] > 2 * img.size[1]  # the camera view beside the BEV
+    text = page.read_text(encoding='utf-8')
+    lidar = np.fromfile(ms_frame['points']['lidar'], dtype=np.float32).reshape(-1, 4)
+    radar = np.fromfile(ms_frame['points']['radar_5frames'], dtype=np.float32).reshape(-1, 7)
+    assert f'LiDAR points ({len(lidar)})' in text and f'radar points ({len(radar)})' in text
+
+    missing = tmp_path / 'missing.png'
+    args = infer_args(cfg, ckpt, ms_frame, sensors=['lidar'], calibs=[])
+    assert main(args + ['--show', str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and "no points of sensor 'radar_5frames'" in err, err
+    assert not missing.exists()

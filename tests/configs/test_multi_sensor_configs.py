@@ -1,11 +1,12 @@
 """The LiDAR + Radar5 T-RadarNet configs (projects/T-RadarNet/configs/multi_sensor/).
 
 Each builds the model it says; each ``_minilm_`` (offline) config trains one iteration (a batch
-of two) and validates on the synthetic release converted with ``t2r create-data --sensors
-radar_5frames,lidar`` (the data it names: ``lidar-radar5/talk2radar_infos_*.pkl`` under the
-data root), as shipped apart from a one-iteration schedule, no workers and mmcv's DCN for
-speed. The paper variants differ from those only in the text encoder (ALBERT, not
-downloadable here).
+of two) and validates, writing a picture per validation sample, on the synthetic release
+converted with ``t2r create-data --sensors radar_5frames,lidar`` (the data it names:
+``lidar-radar5/talk2radar_infos_*.pkl`` under the data root), as shipped apart from a
+one-iteration schedule, no workers, the visualization hook drawing and mmcv's DCN for speed.
+The paper variants differ from those only in the text encoder (ALBERT, not downloadable
+here).
 """
 
 import shutil
@@ -83,12 +84,18 @@ def test_each_offline_config_trains_and_validates_on_the_data_it_names(
     cfg.model.pts_bbox_head.separate_head.dcn_config.type = 'DCNTorch'
     cfg.val_dataloader.dataset.indices = 2
     cfg.visualizer.pop('name', None)
+    # the validation pictures, as a run with the hook's draw=True writes them
+    cfg.default_hooks.visualization = dict(
+        type='Det3DVisualizationHook', vis_task='lidar_det', draw=True, interval=1
+    )
     with single_thread():
         runner = RUNNERS.build(cfg)
         runner.train()
         metrics = runner.val()
     assert metrics['Talk2Radar/num_samples'] == 2
     assert 'Talk2Radar/EAA/mAP_3d_R11' in metrics
+    pictures = sorted(Path(runner.log_dir, 'vis_data', 'vis_image').glob('*.png'))
+    assert len(pictures) == 2, pictures  # one per validation sample, named by its prompt id
     log = Path(runner.log_dir, Path(runner.log_dir).name + '.log').read_text()
     if KINDS[kind][1] is not None:  # the loss log says which sensors each batch used
         assert 'used_radar' in log and 'used_lidar' in log

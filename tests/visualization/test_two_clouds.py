@@ -2,8 +2,11 @@
 diverging scale with a colour bar, LiDAR as small dots of one neutral grey, in the BEV, the
 camera view and the interactive page."""
 
+from types import SimpleNamespace
+
 import matplotlib
 import numpy as np
+import pytest
 
 from t2r_plugin.visualization import Scene, scene_figure, scene_page
 from t2r_plugin.visualization.bev import LIDAR_COLOUR
@@ -106,39 +109,79 @@ def test_the_page_has_a_grey_lidar_layer_beside_the_radar_scale():
     assert [t.name for t in without.data][0] == 'points (80)'
 
 
-def test_validation_pictures_of_a_multi_sensor_sample_draw_both_clouds(release_root, tmp_path):
-    """The shipped text-routed config packs each sample's ``sensors``; the visualizer of
-    mmdet3d's hook then draws every cloud, not only the reference's file the hook reads."""
+MULTI_SENSOR = (
+    'projects/T-RadarNet/configs/multi_sensor/'
+    't-radarnet_pillar016_second_dfpn_ggf_{}_4xb4-cosine-80e_talk2radar-lidar-radar5.py'
+)
+
+
+@pytest.mark.parametrize('kind', ['text-routed', 'concat', 'early-fusion'])
+def test_validation_pictures_of_a_multi_sensor_sample_draw_both_clouds(
+    kind, release_root, tmp_path
+):
+    """Every shipped multi-sensor config packs each sample's ``sensors``: mmdet3d's own
+    ``Det3DVisualizationHook``, which reads only the sample's point file (the reference's, the
+    LiDAR), then draws every cloud: the LiDAR grey, the radar by velocity."""
+    from mmdet3d.engine.hooks import Det3DVisualizationHook
     from mmdet3d.registry import DATASETS, VISUALIZERS
-    from mmdet3d.structures import Det3DDataSample
     from mmengine.registry import DefaultScope
+    from PIL import Image
 
     from t2r_plugin.datasets.multi_sensor_converter import create_multi_sensor_info_files
     from t2r_plugin.testing import load_config
     from tests import REPO
 
     written = create_multi_sensor_info_files(
-        release_root.root, ['radar_5frames', 'lidar'], str(tmp_path), log=lambda m: None
+        release_root.root, ['radar_5frames', 'lidar'], str(tmp_path / 'infos'), log=lambda m: None
     )
-    cfg = load_config(
-        REPO / 'projects/T-RadarNet/configs/multi_sensor/'
-        't-radarnet_pillar016_second_dfpn_ggf_text-routed_4xb4-cosine-80e_talk2radar-lidar-radar5.py'
-    )
+    cfg = load_config(REPO / MULTI_SENSOR.format(kind))
     with DefaultScope.overwrite_default_scope('mmdet3d'):
         dataset = DATASETS.build(
             dict(cfg.test_dataloader.dataset, data_root=release_root.root, ann_file=written['val'])
         )
-        vis = VISUALIZERS.build(dict(type='Talk2RadarVisualizer', name='t2r_two_clouds'))
+        vis = VISUALIZERS.build(
+            dict(
+                cfg.visualizer,
+                name=f't2r_two_clouds_{kind}',
+                vis_backends=[dict(type='LocalVisBackend')],
+                save_dir=str(tmp_path / 'vis'),
+            )
+        )
     vis.dataset_meta = dict(classes=('Pedestrian', 'Cyclist', 'Car'))
+    hook = Det3DVisualizationHook(draw=True, interval=1, vis_task='lidar_det')
+    hook._visualizer = vis  # the instance the runner would have made current
     sample = dataset[0]['data_samples']
     assert set(sample.metainfo['sensors']) == {'radar_5frames', 'lidar'}
-    # what Det3DVisualizationHook reads: the sample's own point file, the reference (LiDAR)
-    hook_points = np.fromfile(sample.lidar_path, np.float32).reshape(-1, sample.num_pts_feats)
-    plain = Det3DDataSample(metainfo={k: v for k, v in sample.metainfo.items() if k != 'sensors'})
-    both, one = vis.render(hook_points, sample), vis.render(hook_points, plain)
+    assert sample.lidar_path.endswith('.bin') and '/lidar/' in sample.lidar_path
+
+    def picture(sensors, step):
+        """What the hook writes for the sample with this ``sensors`` entry (None: without)."""
+        meta = {k: v for k, v in sample.metainfo.items() if k != 'sensors'}
+        if sensors is not None:
+            meta['sensors'] = sensors
+        out = type(sample)(metainfo=meta)
+        hook.after_val_iter(SimpleNamespace(iter=step), 0, {}, [out])
+        (path,) = (tmp_path / 'vis' / 'vis_data' / 'vis_image').glob(f'*_{step}.png')
+        with Image.open(path) as img:
+            return np.asarray(img.convert('RGB')).astype(float)
+
+    sensors = sample.metainfo['sensors']
+    both, one = picture(sensors, 0), picture(None, 1)
     grey = rgb(LIDAR_COLOUR)
 
-    def count(picture):
-        return int((np.abs(picture.astype(float) - grey).sum(-1) < 30).sum())
+    def count(image):
+        return int((np.abs(image - grey).sum(-1) < 30).sum())
 
-    assert count(both) > count(one) + 100  # the LiDAR drawn grey, the radar by velocity
+    assert count(both) > count(one) + 100  # the LiDAR drawn grey beside the radar
+    # the radar coloured by its compensated radial velocity: the velocities reversed (the
+    # colour scale is symmetric, so it stays) change the picture, nothing else does
+    radar = sensors['radar_5frames']
+    cloud = np.fromfile(radar['lidar_path'], np.float32).reshape(-1, 7).copy()
+    assert np.abs(cloud[:, 5]).max() > 0.5
+    cloud[:, 5] *= -1
+    reversed_file = tmp_path / 'reversed.bin'
+    cloud.tofile(reversed_file)
+    reversed_ = picture(dict(sensors, radar_5frames=dict(radar, lidar_path=str(reversed_file))), 2)
+    same = picture(dict(sensors), 3)
+    assert np.array_equal(same, both)
+    assert (np.abs(reversed_ - both).sum(-1) > 60).sum() > 50

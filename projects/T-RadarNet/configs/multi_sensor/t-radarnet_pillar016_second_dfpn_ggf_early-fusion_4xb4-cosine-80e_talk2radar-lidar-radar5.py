@@ -21,8 +21,20 @@ load_points = dict(
     early_fusion=True,
     backend_args=_base_.backend_args,
 )
-train_pipeline = [load_points, *_base_.train_pipeline[1:]]
-test_pipeline = eval_pipeline = [load_points, *_base_.test_pipeline[1:]]
+# sensors: every cloud's file and frame change, for the pictures: Talk2RadarVisualizer draws
+# the radar by velocity and the LiDAR grey, where mmdet3d's visualization hook reads only the
+# sample's own point file (the LiDAR's)
+meta_keys = (*_base_.meta_keys, 'sensor_point_counts', 'sensors')
+train_pipeline = [
+    load_points,
+    *_base_.train_pipeline[1:-1],
+    dict(_base_.train_pipeline[-1], meta_keys=meta_keys),
+]
+test_pipeline = eval_pipeline = [
+    load_points,
+    *_base_.test_pipeline[1:-1],
+    dict(_base_.test_pipeline[-1], meta_keys=meta_keys),
+]
 train_dataloader = dict(
     dataset=dict(ann_file=info_prefix + 'talk2radar_infos_train.pkl', pipeline=train_pipeline)
 )
