@@ -127,32 +127,38 @@ def join_sensor_infos(root: str, infos: Dict[str, dict], reference: str, split: 
     return dict(ref, metainfo=metainfo, data_list=data_list)
 
 
+#: The per-frame files every sensor folder must hold for the same frames: (folder, extension).
+#: ``prompt/`` is not among them (prompts may come from a manifest); the join compares them.
+_FRAME_FILES = (('velodyne', '.bin'), ('calib', '.txt'), ('label_2', '.txt'))
+
+
 def check_same_frames(root: str, sensors: Sequence[str]) -> None:
-    """Raise unless every sensor folder has the point files of the same frames.
+    """Raise unless the sensor folders hold point, calibration and label files of the same frames.
 
     Args:
         root: The dataset root.
         sensors: The sensor folders.
 
     Raises:
-        InvalidInputError: A frame's point file in one folder but not in another, naming
-            the file found and the one missing.
+        InvalidInputError: A frame's point, calibration or label file in one folder but not
+            in another, naming the file found and the one missing.
     """
     first = sensors[0]
     for part in ('training', 'testing'):
-        stems = {}
-        for sensor in sensors:
-            folder = osp.join(root, sensor, part, 'velodyne')
-            names = os.listdir(folder) if osp.isdir(folder) else []
-            stems[sensor] = {n[: -len('.bin')] for n in names if n.endswith('.bin')}
-        for sensor in sensors[1:]:
-            for fid in sorted(stems[first] ^ stems[sensor]):
-                has, lacks = (first, sensor) if fid in stems[first] else (sensor, first)
-                raise InvalidInputError(
-                    f'{osp.join(root, has, part, "velodyne", fid + ".bin")} has no counterpart '
-                    f'{osp.join(root, lacks, part, "velodyne", fid + ".bin")}: the sensor '
-                    f'folders must hold the same frames'
-                )
+        for kind, ext in _FRAME_FILES:
+            stems = {}
+            for sensor in sensors:
+                folder = osp.join(root, sensor, part, kind)
+                names = os.listdir(folder) if osp.isdir(folder) else []
+                stems[sensor] = {n[: -len(ext)] for n in names if n.endswith(ext)}
+            for sensor in sensors[1:]:
+                for fid in sorted(stems[first] ^ stems[sensor]):
+                    has, lacks = (first, sensor) if fid in stems[first] else (sensor, first)
+                    raise InvalidInputError(
+                        f'{osp.join(root, has, part, kind, fid + ext)} has no counterpart '
+                        f'{osp.join(root, lacks, part, kind, fid + ext)}: the sensor folders '
+                        f'must hold the same frames'
+                    )
 
 
 def create_multi_sensor_info_files(

@@ -168,8 +168,9 @@ def one_line_error(run):
 
 
 def test_no_prompts_folders_that_disagree_are_errors_naming_both_files(vod_set, tmp_path):
-    """A frame in one folder only (its point file, or its split-file line) or with labels that
-    differ between the folders: exit status 2, one line naming both files, nothing written."""
+    """A frame in one folder only (its point, label or calibration file, or its split-file
+    line) or with labels that differ between the folders: exit status 2, one line naming both
+    files, nothing written."""
     copy = vod_set.copy_to(tmp_path / 'vod')
     fid = copy.split_ids('train')[0]
 
@@ -198,6 +199,14 @@ def test_no_prompts_folders_that_disagree_are_errors_naming_both_files(vod_set, 
     assert not out.exists()
     with open(split_file, 'w') as f:
         f.write('\n'.join(ids) + '\n')
+    # the frame's label or calibration file in the radar folder only
+    for kind, ext in (('label_2', '.txt'), ('calib', '.txt')):
+        lidar_file, radar_file = path('lidar', kind, ext), path('radar_5frames', kind, ext)
+        os.replace(lidar_file, moved)
+        message = one_line_error(create_data(copy.root, out))
+        assert radar_file in message and lidar_file in message, (kind, message)
+        assert not out.exists()
+        os.replace(moved, lidar_file)
     assert create_data(copy.root, out).returncode == 0  # restored: it converts
 
     out = tmp_path / 'out2'
