@@ -16,7 +16,12 @@ Each fix is idempotent and tested in ``tests/foundation``:
 * :func:`allow_mmengine_checkpoint_globals`: torch >= 2.6 loads checkpoints with
   ``weights_only=True``; mmengine 0.10.7 pickles a few numpy and mmengine objects (message hub
   history buffers, numpy scalars and arrays). Exactly those globals are allowlisted, so any
-  other pickled global is still refused by torch.
+  other pickled global is still refused by torch. torch 2.1 (the ``openmmlab-2.1`` stack)
+  cannot extend its weights-only loader and loads with ``weights_only=False`` by default: there
+  :func:`load_weights_file` reads with an unpickler that enforces the same allowlist, and
+  mmengine's local checkpoint loader is routed through it, so a checkpoint never runs code on
+  either torch. :func:`load_weights_file` is the one way the plugin and its tests read a
+  checkpoint.
 * :func:`patch_mmengine_cpu_dist_init` and :func:`patch_mmengine_cpu_ddp`: mmengine's pytorch
   launcher and its DDP wrapper assume CUDA; on a CPU-only torch (gloo) they are made to skip
   the device selection (found by ``tests/training``).
@@ -24,6 +29,7 @@ Each fix is idempotent and tested in ``tests/foundation``:
 
 from __future__ import annotations
 
+import _compat_pickle
 import importlib
 import pickle
 import sys
@@ -187,11 +193,176 @@ def mmengine_checkpoint_globals() -> List[object]:
     return globals_
 
 
-def allow_mmengine_checkpoint_globals() -> None:
-    """Allowlist :func:`mmengine_checkpoint_globals` for ``torch.load(weights_only=True)``."""
+def torch_has_safe_globals() -> bool:
+    """Whether torch's weights-only loader takes extra globals (``add_safe_globals``, 2.4+).
+
+    Where it does (the default stack, torch 2.13) ``torch.load`` is weights-only by default
+    (2.6+) and the plugin uses torch's own loader; where it does not (torch 2.1) the plugin's
+    unpickler (:func:`load_weights_file`) enforces the allowlist.
+    """
     import torch
 
-    torch.serialization.add_safe_globals(mmengine_checkpoint_globals())
+    return hasattr(torch.serialization, 'add_safe_globals')
+
+
+def allow_mmengine_checkpoint_globals() -> None:
+    """Allowlist :func:`mmengine_checkpoint_globals` for ``torch.load(weights_only=True)``.
+
+    On a torch without ``add_safe_globals`` (2.1), mmengine's local checkpoint loader (the
+    ``''`` scheme of ``CheckpointLoader``, which calls ``torch.load`` with ``weights_only=False``)
+    is replaced by one that reads through :func:`load_weights_file` instead.
+    """
+    import torch
+
+    if torch_has_safe_globals():
+        torch.serialization.add_safe_globals(mmengine_checkpoint_globals())
+    else:
+        _route_mmengine_local_loader()
+
+
+def _pickle_name(obj: object) -> str:
+    return f'{obj.__module__}.{getattr(obj, "__qualname__", obj.__name__)}'
+
+
+def _weights_only_globals() -> Dict[str, object]:
+    """Pickle name -> object of what :func:`load_weights_file` resolves on torch < 2.4.
+
+    torch's own weights-only set (its tensors, storages, rebuild functions and dtypes), every
+    torch dtype and ``torch.device``, and :func:`mmengine_checkpoint_globals`, each numpy one
+    under both its numpy 1 (``numpy.core``) and numpy 2 (``numpy._core``) module name, so files
+    written on either numpy load on both.
+    """
+    import torch
+    from torch import _weights_only_unpickler
+
+    allowed: Dict[str, object] = dict(_weights_only_unpickler._get_allowed_globals())
+    for value in vars(torch).values():
+        if isinstance(value, torch.dtype):
+            allowed[str(value)] = value
+    allowed['torch.device'] = torch.device
+    for entry in mmengine_checkpoint_globals():
+        obj, name = entry if isinstance(entry, tuple) else (entry, _pickle_name(entry))
+        allowed[name] = obj
+        for old, new in (('numpy.core.', 'numpy._core.'), ('numpy._core.', 'numpy.core.')):
+            if name.startswith(old):
+                allowed[new + name[len(old) :]] = obj
+    return allowed
+
+
+class _WeightsUnpickler(pickle._Unpickler):
+    """The unpickler :func:`load_weights_file` uses on torch < 2.4.
+
+    It resolves only :func:`_weights_only_globals`, and, like torch's weights-only loader,
+    BUILDs (sets the state of) only instances of the allowed classes: the allowed classes and
+    functions themselves cannot be changed by a file. The pure-Python unpickler is used because
+    its opcode table can be narrowed; a checkpoint's pickle is small (tensor data is read
+    separately by ``torch.load``).
+    """
+
+    allowed: Dict[str, object] = {}
+    dispatch = dict(pickle._Unpickler.dispatch)
+
+    def find_class(self, module: str, name: str) -> object:
+        if self.proto < 3 and self.fix_imports:  # Python 2 names (torch saves protocol 2)
+            if (module, name) in _compat_pickle.NAME_MAPPING:
+                module, name = _compat_pickle.NAME_MAPPING[(module, name)]
+            elif module in _compat_pickle.IMPORT_MAPPING:
+                module = _compat_pickle.IMPORT_MAPPING[module]
+        full = f'{module}.{name}'
+        if full in self.allowed:
+            return self.allowed[full]
+        # torch's wording, so that errors read (and are parsed) alike on every torch
+        raise pickle.UnpicklingError(
+            f'Weights only load failed: Unsupported global: GLOBAL {full} (not among the '
+            'tensors, containers and mmengine objects t2r-plugin allowlists)'
+        )
+
+    def load_build(self) -> None:
+        inst = self.stack[-2]  # the state is on top
+        classes = tuple(v for v in self.allowed.values() if isinstance(v, type))
+        if isinstance(inst, type) or not isinstance(inst, classes):
+            raise pickle.UnpicklingError(
+                f'Weights only load failed: BUILD of {type(inst).__name__} {inst!r:.80} '
+                '(only instances of allowlisted classes get a state)'
+            )
+        super().load_build()
+
+    dispatch[pickle.BUILD[0]] = load_build
+
+
+class _WeightsPickleModule:
+    """The ``pickle_module`` :func:`load_weights_file` gives ``torch.load`` on torch < 2.4."""
+
+    Unpickler = _WeightsUnpickler
+    UnpicklingError = pickle.UnpicklingError
+    __name__ = 't2r_plugin.compat.weights_pickle'
+
+    @staticmethod
+    def load(file, **kwargs) -> object:
+        return _WeightsUnpickler(file, **kwargs).load()
+
+
+def load_weights_file(f, map_location='cpu') -> object:
+    """``torch.load(f, weights_only=True)`` with the mmengine allowlist, on every tested torch.
+
+    torch >= 2.4: torch's weights-only loader with :func:`allow_mmengine_checkpoint_globals`.
+    torch 2.1 cannot add globals to its weights-only loader, and that loader refuses to build
+    any object but tensors and dicts (a Runner checkpoint's message hub holds
+    ``HistoryBuffer`` objects), so the same allowlist is enforced by a restricted unpickler
+    handed to ``torch.load`` as its ``pickle_module``.
+
+    Args:
+        f: A path or a file object, as for ``torch.load``.
+        map_location: As for ``torch.load``.
+
+    Returns:
+        The unpickled object.
+
+    Raises:
+        pickle.UnpicklingError: The file names a global outside the allowlist (the message says
+            ``Unsupported global: GLOBAL <name>``), on either torch.
+    """
+    import torch
+
+    if torch_has_safe_globals():
+        allow_mmengine_checkpoint_globals()
+        return torch.load(f, map_location=map_location, weights_only=True)
+    return load_weights_file_restricted(f, map_location=map_location)
+
+
+def load_weights_file_restricted(f, map_location='cpu') -> object:
+    """:func:`load_weights_file` through the plugin's restricted unpickler, on any torch.
+
+    What :func:`load_weights_file` does on torch < 2.4; callable on every torch, so that the
+    tests check it on both stacks against torch's own weights-only loader.
+    """
+    import torch
+
+    if not _WeightsUnpickler.allowed:
+        _WeightsUnpickler.allowed = _weights_only_globals()
+    return torch.load(
+        f, map_location=map_location, weights_only=False, pickle_module=_WeightsPickleModule
+    )
+
+
+def _route_mmengine_local_loader() -> None:
+    """Make mmengine's ``load_checkpoint`` of a local file read it with the allowlist."""
+    import os.path as osp
+
+    from mmengine.runner.checkpoint import CheckpointLoader
+
+    current = CheckpointLoader._schemes.get('')
+    if getattr(current, 't2r_patched', False):
+        return
+
+    def load_from_local(filename, map_location):
+        filename = osp.expanduser(filename)
+        if not osp.isfile(filename):
+            raise FileNotFoundError(f'{filename} can not be found.')
+        return load_weights_file(filename, map_location=map_location)
+
+    load_from_local.t2r_patched = True  # type: ignore[attr-defined]
+    CheckpointLoader.register_scheme(prefixes='', loader=load_from_local, force=True)
 
 
 def patch_mmengine_cpu_dist_init() -> bool:

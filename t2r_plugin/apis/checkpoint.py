@@ -5,8 +5,9 @@ rest as initialised: a text-blind checkpoint under the T-RadarNet config answers
 fusion weights, an empty ``state_dict`` answers with random boxes, both with exit status 0.
 Here a checkpoint must fit the model:
 
-- the file is read with ``torch.load(weights_only=True)`` (plus the mmengine globals that
-  :mod:`t2r_plugin.compat` allowlists); a file that cannot be read (random bytes, truncated,
+- the file is read with ``torch.load(weights_only=True)`` semantics (plus the mmengine globals
+  that :mod:`t2r_plugin.compat` allowlists; :func:`t2r_plugin.compat.load_weights_file`, the
+  same on torch 2.1 and 2.13); a file that cannot be read (random bytes, truncated,
   a refused pickled global) is one :class:`~t2r_plugin.errors.InvalidInputError` line, never
   torch's advice to set ``weights_only=False``;
 - missing keys, unexpected keys and shape mismatches are an error that counts them per
@@ -30,6 +31,7 @@ from typing import Dict, List, Mapping, Optional, Tuple
 import torch
 from torch import nn
 
+from t2r_plugin.compat import load_weights_file
 from t2r_plugin.errors import InvalidInputError
 
 #: Prefix that DDP wrappers add to parameter names.
@@ -106,7 +108,7 @@ def read_state_dict(path: str) -> Dict[str, torch.Tensor]:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')  # torch's pickle-protocol notes
-            ckpt = torch.load(path, map_location='cpu', weights_only=True)
+            ckpt = load_weights_file(path, map_location='cpu')
     except Exception as err:  # torch raises many types for foreign files
         raise InvalidInputError(f'{path}: {checkpoint_problem(err)}') from None
     state = ckpt.get('state_dict', ckpt) if isinstance(ckpt, Mapping) else None

@@ -20,6 +20,7 @@ from mmengine.config import Config
 from mmengine.registry import RUNNERS
 
 import t2r_plugin.registration  # noqa: F401
+from t2r_plugin.compat import load_weights_file
 from t2r_plugin.config_files import DEMO_CONFIG, config_file
 from t2r_plugin.engine import HEADLINE_PATTERN
 from t2r_plugin.testing import single_thread
@@ -121,7 +122,7 @@ def test_short_loops_show_progress(short_run):
 
 def test_checkpoints_leave_out_the_frozen_encoder_and_resume(short_run, tmp_path):
     work_dir = short_run['work_dir']
-    ckpt = torch.load(work_dir / 'iter_2.pth', map_location='cpu')
+    ckpt = load_weights_file(work_dir / 'iter_2.pth')
     assert not any(k.startswith(ENCODER) for k in ckpt['state_dict'])
     assert (work_dir / 'iter_2.pth').stat().st_size < 40e6  # MiniLM alone is ~90 MB
     with single_thread():
@@ -152,7 +153,7 @@ def test_init_model_and_the_inferencer_load_slim_checkpoints(short_run, syntheti
     with pytest.warns(UserWarning, match='CPU'):
         model = init_model(config, ckpt, device='cpu')
     inferencer = Talk2RadarInferencer(config, ckpt)
-    want = torch.load(ckpt, map_location='cpu')['state_dict']
+    want = load_weights_file(ckpt)['state_dict']
     for loaded in (model.state_dict(), inferencer.model.state_dict()):
         assert set(loaded) == set(want)
         assert all(torch.equal(loaded[k], want[k]) for k in want)

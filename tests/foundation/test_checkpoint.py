@@ -1,4 +1,10 @@
-"""mmengine checkpoints load and resume under ``weights_only=True``; foreign globals do not."""
+"""mmengine checkpoints load and resume under ``weights_only=True``; foreign globals do not.
+
+On torch >= 2.6 that is torch's own loader (weights-only by default) with the plugin's
+allowlist; on torch 2.1 (the openmmlab-2.1 stack), whose loader takes no extra globals and
+unpickles everything by default, it is ``compat.load_weights_file`` and mmengine's local loader
+routed through it. ``load_weights_file`` is the reader on both.
+"""
 
 import os
 import pickle
@@ -15,6 +21,11 @@ from mmengine.runner.checkpoint import load_checkpoint
 from torch.utils.data import Dataset
 
 import t2r_plugin.registration  # noqa: F401  (registers the plugin: compat allowlists the globals)
+from t2r_plugin.compat import (
+    load_weights_file,
+    load_weights_file_restricted,
+    torch_has_safe_globals,
+)
 
 
 class TinyRegressor(BaseModel):
@@ -75,8 +86,8 @@ def test_runner_checkpoint_resumes_with_weights_only(tmp_path):
     ckpt = tmp_path / 'iter_3.pth'
     assert ckpt.is_file()
 
-    # torch's safe loader accepts exactly what mmengine wrote.
-    state = torch.load(ckpt, map_location='cpu', weights_only=True)
+    # the safe loader accepts exactly what mmengine wrote.
+    state = load_weights_file(ckpt)
     assert state['meta']['iter'] == 3
     assert 'message_hub' in state and 'optimizer' in state
 
@@ -85,7 +96,7 @@ def test_runner_checkpoint_resumes_with_weights_only(tmp_path):
     assert second.iter == 6
     # the resumed run started at the saved iteration: the scheduler kept counting from 3
     assert second.message_hub.get_info('iter') == 5  # index of the last iteration run
-    resumed = torch.load(tmp_path / 'iter_6.pth', map_location='cpu', weights_only=True)
+    resumed = load_weights_file(tmp_path / 'iter_6.pth')
     assert resumed['meta']['iter'] == 6
     assert not (tmp_path / 'iter_6.pth').samefile(ckpt)
 
@@ -121,6 +132,8 @@ def test_checkpoint_with_foreign_callable_is_refused(tmp_path):
     torch.save(dict(state_dict=dict(w=torch.zeros(1)), meta=dict(hook=Foreign())), bad)
     with pytest.raises(pickle.UnpicklingError):
         torch.load(bad, map_location='cpu', weights_only=True)
+    with pytest.raises(pickle.UnpicklingError, match='GLOBAL posix.system'):
+        load_weights_file(bad)
     with pytest.raises(pickle.UnpicklingError):
         load_checkpoint(TinyRegressor(), str(bad), map_location='cpu')
 
@@ -138,7 +151,44 @@ def test_checkpoint_getattr_is_limited_to_history_buffer_statistics(tmp_path):
     bad = tmp_path / 'sneaky.pth'
     torch.save(dict(meta=dict(x=SneakyAttribute())), bad)
     with pytest.raises(pickle.UnpicklingError, match='only the statistics methods'):
-        torch.load(bad, map_location='cpu', weights_only=True)
+        load_weights_file(bad)
+
+
+class BuildsTheStatistic:
+    """Pickles as ``getattr(HistoryBuffer, 'min')`` followed by a BUILD that changes it."""
+
+    def __reduce__(self):
+        from mmengine.logging import HistoryBuffer
+
+        return (getattr, (HistoryBuffer, 'min'), {'__defaults__': (1,)})
+
+
+@pytest.mark.parametrize(
+    'load', [load_weights_file, load_weights_file_restricted], ids=['torch', 'restricted']
+)
+def test_both_loaders_read_runner_checkpoints_and_refuse_code(tmp_path, load):
+    """The restricted unpickler (torch 2.1's path) is checked on every torch, next to torch's."""
+    from mmengine.logging import HistoryBuffer
+
+    if load is load_weights_file and not torch_has_safe_globals():
+        pytest.skip('torch < 2.4: load_weights_file is the restricted loader')
+    make_runner(tmp_path, max_iters=3).train()
+    state = load(tmp_path / 'iter_3.pth')
+    assert state['meta']['iter'] == 3
+    loss = state['message_hub']['log_scalars']['train/loss']
+    assert isinstance(loss, HistoryBuffer) and len(loss.data[0]) >= 3  # (hub shared by name)
+    assert loss.statistics('mean') == pytest.approx(loss.mean())
+    bad = tmp_path / 'bad.pth'
+    torch.save(dict(meta=dict(hook=Foreign())), bad)
+    with pytest.raises(pickle.UnpicklingError, match='GLOBAL posix.system'):
+        load(bad)
+    torch.save(dict(meta=dict(x=SneakyAttribute())), bad)
+    with pytest.raises(pickle.UnpicklingError, match='only the statistics methods'):
+        load(bad)
+    torch.save(dict(meta=dict(x=BuildsTheStatistic())), bad)
+    with pytest.raises(pickle.UnpicklingError):
+        load(bad)
+    assert HistoryBuffer.min.__defaults__ == (None,)  # the allowed function was not changed
 
 
 def test_fresh_process_loads_a_checkpoint_before_any_history_buffer(tmp_path):
@@ -146,11 +196,11 @@ def test_fresh_process_loads_a_checkpoint_before_any_history_buffer(tmp_path):
     runner = make_runner(tmp_path, max_iters=3)
     runner.train()
     script = textwrap.dedent(f"""
-        import torch, t2r_plugin.registration
+        import t2r_plugin.registration
+        from t2r_plugin.compat import load_weights_file
         from mmengine.logging import HistoryBuffer
         HistoryBuffer._statistics_methods.clear()  # as in a fresh process
-        state = torch.load({str(tmp_path / 'iter_3.pth')!r}, map_location='cpu',
-                           weights_only=True)
+        state = load_weights_file({str(tmp_path / 'iter_3.pth')!r})
         print('LOADED', state['meta']['iter'])
     """)
     proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True)
@@ -179,10 +229,21 @@ def test_plain_plugin_import_then_load_checkpoint_in_a_fresh_process(tmp_path):
     proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True)
     assert 'LOADED 3' in proc.stdout, proc.stderr[-2000:]
     assert 'REGISTERED False False' in proc.stdout  # the import stayed light
-    # the same process without the plugin is refused: the allowlist made the difference
-    proc = subprocess.run(
-        [sys.executable, '-c', script.replace('import t2r_plugin\n', '')],
-        capture_output=True,
-        text=True,
-    )
-    assert proc.returncode != 0 and 'Weights only load failed' in proc.stderr
+    without_plugin = script.replace('import t2r_plugin\n', '')
+    if torch_has_safe_globals():
+        # the same process without the plugin is refused: the allowlist made the difference
+        proc = subprocess.run(
+            [sys.executable, '-c', without_plugin], capture_output=True, text=True
+        )
+        assert proc.returncode != 0 and 'Weights only load failed' in proc.stderr
+    else:
+        # torch 2.1 loads anything without the plugin; with it, mmengine's loader refuses code
+        bad = tmp_path / 'bad.pth'
+        torch.save(dict(state_dict=dict(w=torch.zeros(1)), meta=dict(hook=Foreign())), bad)
+        proc = subprocess.run(
+            [sys.executable, '-c', script.replace(str(tmp_path / 'iter_3.pth'), str(bad))],
+            capture_output=True,
+            text=True,
+        )
+        assert proc.returncode != 0 and 'GLOBAL posix.system' in proc.stderr
+        assert 'pwned' not in proc.stdout

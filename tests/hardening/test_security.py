@@ -181,13 +181,15 @@ def test_dataset_refuses_an_escaping_frame_id(synthetic_set, tmp_path, mmdet3d_s
 
 
 def test_no_module_of_the_package_unpickles_outside_the_safe_loaders():
-    """Every reader goes through safe_load (infos) or apis/checkpoint (weights_only)."""
+    """Every reader goes through safe_load (infos) or compat.load_weights_file (weights)."""
     package = osp.join(REPO, 't2r_plugin')
     unsafe = []
     for folder, _, files in os.walk(package):
         for name in files:
             path = osp.join(folder, name)
-            if not name.endswith('.py') or path.endswith(osp.join('io', 'safe_load.py')):
+            if not name.endswith('.py') or path.endswith(
+                (osp.join('io', 'safe_load.py'), osp.join('t2r_plugin', 'compat.py'))
+            ):
                 continue
             with open(path, encoding='utf-8') as f:
                 for lineno, line in enumerate(f, 1):

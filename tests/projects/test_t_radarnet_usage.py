@@ -104,12 +104,10 @@ def test_every_command_runs(usage_run):
 
 
 def test_training_writes_a_slim_checkpoint(usage_run):
-    import torch
-
-    import t2r_plugin.registration  # noqa: F401  (allowlists mmengine's checkpoint globals)
+    from t2r_plugin.compat import load_weights_file
 
     assert 'Epoch(train) [1]' in output_of(usage_run, 'mim train')
-    ckpt = torch.load(usage_run['here'] / 'work_dirs/t-radarnet/epoch_1.pth', map_location='cpu')
+    ckpt = load_weights_file(usage_run['here'] / 'work_dirs/t-radarnet/epoch_1.pth')
     assert any(k.startswith('text_fusion.') for k in ckpt['state_dict'])
     assert not any(k.startswith('text_encoder.encoder.') for k in ckpt['state_dict'])
 

@@ -249,14 +249,11 @@ def train_in_process(cfg: Config):
 
 
 def load_checkpoint(path: Path) -> dict:
-    """``torch.load`` of an mmengine checkpoint with ``weights_only=True`` (torch's default;
-    ``t2r_plugin.compat``, applied by the plugin's registration, allowlists exactly what
-    mmengine pickles)."""
-    import torch
+    """An mmengine checkpoint read with ``weights_only=True`` semantics on every tested torch
+    (``t2r_plugin.compat.load_weights_file``: exactly what mmengine pickles is allowlisted)."""
+    from t2r_plugin.compat import load_weights_file
 
-    import t2r_plugin.registration  # noqa: F401  (this process may not have built anything yet)
-
-    return torch.load(path, map_location='cpu')
+    return load_weights_file(path, map_location='cpu')
 
 
 def recorder_of(runner):
