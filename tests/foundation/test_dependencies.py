@@ -3,8 +3,12 @@
 import importlib.metadata
 from pathlib import Path
 
-import tomllib
 from packaging.requirements import Requirement
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10 (the openmmlab-2.1 stack): pytest's own TOML reader
+    import tomli as tomllib
 
 from t2r_plugin.compat import REQUIRED_STACK
 
