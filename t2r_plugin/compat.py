@@ -224,13 +224,23 @@ def _pickle_name(obj: object) -> str:
     return f'{obj.__module__}.{getattr(obj, "__qualname__", obj.__name__)}'
 
 
+def _latin1_encode(text: str, encoding: str = 'latin1') -> bytes:
+    """``_codecs.encode`` as pickle protocol 2 uses it for ``bytes`` (latin-1 only)."""
+    if not isinstance(text, str) or encoding.lower().replace('-', '') not in ('latin1', 'latin_1'):
+        raise pickle.UnpicklingError(
+            f'Weights only load failed: _codecs.encode with encoding {encoding!r} (only latin1)'
+        )
+    return text.encode('latin1')
+
+
 def _weights_only_globals() -> Dict[str, object]:
     """Pickle name -> object of what :func:`load_weights_file` resolves on torch < 2.4.
 
     torch's own weights-only set (its tensors, storages, rebuild functions and dtypes), every
-    torch dtype and ``torch.device``, and :func:`mmengine_checkpoint_globals`, each numpy one
-    under both its numpy 1 (``numpy.core``) and numpy 2 (``numpy._core``) module name, so files
-    written on either numpy load on both.
+    torch dtype, ``torch.device``, ``_codecs.encode`` for latin-1 only (what protocol 2 writes
+    for ``bytes``; torch >= 2.4 allows it too) and :func:`mmengine_checkpoint_globals`, each
+    numpy one under both its numpy 1 (``numpy.core``) and numpy 2 (``numpy._core``) module name,
+    so files written on either numpy load on both.
     """
     import torch
     from torch import _weights_only_unpickler
@@ -240,6 +250,7 @@ def _weights_only_globals() -> Dict[str, object]:
         if isinstance(value, torch.dtype):
             allowed[str(value)] = value
     allowed['torch.device'] = torch.device
+    allowed['_codecs.encode'] = _latin1_encode  # bytes in protocol 2 (numpy array data)
     for entry in mmengine_checkpoint_globals():
         obj, name = entry if isinstance(entry, tuple) else (entry, _pickle_name(entry))
         allowed[name] = obj

@@ -191,6 +191,24 @@ def test_both_loaders_read_runner_checkpoints_and_refuse_code(tmp_path, load):
     assert HistoryBuffer.min.__defaults__ == (None,)  # the allowed function was not changed
 
 
+class Rot13:
+    """Pickles as ``_codecs.encode('text', 'rot13')``: the bytes global with another codec."""
+
+    def __reduce__(self):
+        import codecs
+
+        return (codecs.encode, ('text', 'rot13'))
+
+
+def test_restricted_loader_decodes_bytes_as_latin1_only(tmp_path):
+    path = tmp_path / 'bytes.pth'
+    torch.save(dict(meta=dict(raw=bytes(range(256)))), path, pickle_protocol=2)
+    assert load_weights_file_restricted(path)['meta']['raw'] == bytes(range(256))
+    torch.save(dict(meta=dict(x=Rot13())), path)
+    with pytest.raises(pickle.UnpicklingError, match='only latin1'):
+        load_weights_file_restricted(path)
+
+
 def test_fresh_process_loads_a_checkpoint_before_any_history_buffer(tmp_path):
     """`tools/train.py --resume` loads before logging anything: no HistoryBuffer exists yet."""
     runner = make_runner(tmp_path, max_iters=3)
