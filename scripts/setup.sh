@@ -3,7 +3,7 @@
 # (editable). T2R_STACK picks the stack (README "Installation"):
 #
 #   default        .venv                Python 3.11, torch 2.13 CPU, numpy 2, transformers 5
-#   openmmlab-2.1  .venv-openmmlab-2.1  Python 3.10, torch 2.1.2, numpy 1.26, transformers 4.57:
+#   openmmlab-2.1  .venv-openmmlab-2.1  Python 3.10, torch 2.1.2, numpy 1.26, transformers 4.55:
 #                                       the last prebuilt OpenMMLab stack (mmcv 2.1.0's wheels
 #                                       exist for torch <= 2.1), what most mmdet3d 1.4 users run
 #
@@ -41,6 +41,7 @@ case "$stack" in
     reqs="$repo/requirements"
     wheels="$cache/wheels"
     torch_nodeps=()
+    torch_note=""
     # The CPU build from /opt/wheels or the index (a plain 'torch' may resolve to a multi-GB
     # CUDA build), and a setuptools that torch accepts (>=77) and that still ships
     # pkg_resources (<81), which mmcv's setup.py imports.
@@ -55,6 +56,7 @@ case "$stack" in
     # (why: requirements/openmmlab-2.1/torch.txt).
     torch_nodeps=(-r "$reqs/torch.txt")
     build=(-r "$reqs/build.txt")
+    torch_note="pip will say torch misses triton, nvidia-cusolver and nvidia-cuda-nvrtc: left out on purpose (requirements/openmmlab-2.1/torch.txt)"
     ;;
   *) die "unknown T2R_STACK '$stack' (known: default, openmmlab-2.1)" ;;
 esac
@@ -112,6 +114,7 @@ fi
 pip=("$venv/bin/python" -m pip --disable-pip-version-check)
 
 log "installing torch (CPU) and build tools"
+[[ -z "$torch_note" ]] || log "$torch_note"
 if ((${#torch_nodeps[@]})); then
   "${pip[@]}" install -q --no-deps "${torch_nodeps[@]}"
 fi
