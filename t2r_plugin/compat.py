@@ -260,6 +260,15 @@ def _weights_only_globals() -> Dict[str, object]:
     return allowed
 
 
+class _OpcodeTable(dict):
+    """The pure-Python unpickler's opcode table; a byte that is no opcode reads as torch says."""
+
+    def __missing__(self, key: int):
+        raise pickle.UnpicklingError(
+            f'Weights only load failed: Unsupported operand {key} (not a pickle opcode)'
+        )
+
+
 class _WeightsUnpickler(pickle._Unpickler):
     """The unpickler :func:`load_weights_file` uses on torch < 2.4.
 
@@ -271,7 +280,7 @@ class _WeightsUnpickler(pickle._Unpickler):
     """
 
     allowed: Dict[str, object] = {}
-    dispatch = dict(pickle._Unpickler.dispatch)
+    dispatch = _OpcodeTable(pickle._Unpickler.dispatch)
 
     def find_class(self, module: str, name: str) -> object:
         if self.proto < 3 and self.fix_imports:  # Python 2 names (torch saves protocol 2)

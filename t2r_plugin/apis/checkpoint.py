@@ -74,7 +74,7 @@ def checkpoint_problem(err: BaseException) -> str:
             f'loaded safely (weights_only) may not hold; only tensors, containers, numbers '
             f'and the mmengine objects t2r-plugin allowlists are read'
         )
-    if 'Unsupported operand' in text or 'invalid load key' in text:
+    if any(s in text for s in ('Unsupported operand', 'invalid load key', 'Invalid magic number')):
         return 'not a PyTorch checkpoint (the bytes are not a pickle torch can read)'
     if 'zip archive' in text or 'central directory' in text:
         return 'truncated or corrupted checkpoint (its zip archive is incomplete)'

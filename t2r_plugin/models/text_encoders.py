@@ -276,6 +276,9 @@ def load_text_model(source: str, local_files_only: bool = False):
 
     Transformers reads ``pytorch_model.bin`` with torch's ``weights_only`` loader, whose error
     names the config and advises ``weights_only=False``; here it is one line naming the file.
+    Transformers 4.50+ under torch < 2.6 (the openmmlab-2.1 stack) refuses every ``.bin``
+    without reading it; the file is then read with the plugin's safe loader
+    (:func:`t2r_plugin.compat.load_weights_file`) to say which global it asks for, if any.
     """
     from transformers import AutoModel
 
@@ -285,8 +288,6 @@ def load_text_model(source: str, local_files_only: bool = False):
         text = str(err)
         if 'weights_only' not in text and 'Weights only load failed' not in text:
             raise
-        found = re.search(r'[Uu]nsupported (?:global: )?GLOBAL ([\w.]+)', text)
-        asks = f'the global {found.group(1)}' if found else 'a global that weights never hold'
         weights = (
             [
                 osp.join(source, name)
@@ -296,10 +297,36 @@ def load_text_model(source: str, local_files_only: bool = False):
             if osp.isdir(source)
             else []
         )
+        found = re.search(r'[Uu]nsupported (?:global: )?GLOBAL ([\w.]+)', text)
+        refused = found.group(1) if found else (_refused_global(weights[0]) if weights else '')
+        where = weights[0] if weights else source
+        if refused is None:  # plain weights that this transformers will not read under this torch
+            raise ValueError(
+                f'{where}: refused to load the text model weights: this transformers reads .bin '
+                f'weights only under torch >= 2.6 (here {torch.__version__}); use the '
+                f"model's .safetensors weights"
+            ) from None
+        asks = f'the global {refused}' if refused else 'a global that weights never hold'
         raise ValueError(
-            f'{weights[0] if weights else source}: refused to load the text model weights: the '
+            f'{where}: refused to load the text model weights: the '
             f"file asks for {asks} (it would run code); use the model's .safetensors weights"
         ) from None
+
+
+def _refused_global(path: str) -> Optional[str]:
+    """The pickled global a weight file asks for that a safe load refuses; None if it loads."""
+    import pickle
+
+    from t2r_plugin.compat import load_weights_file
+
+    try:
+        load_weights_file(path)
+    except pickle.UnpicklingError as err:
+        found = re.search(r'GLOBAL ([\w.]+)', str(err))
+        return found.group(1) if found else ''
+    except Exception:  # not a checkpoint at all: transformers' refusal stands as it is
+        return ''
+    return None
 
 
 class _PromptTokenizer:

@@ -96,11 +96,18 @@ def test_wrong_python_version_is_refused_before_the_venv_is_made(tmp_path):
     ],
 )
 def test_make_hands_the_stack_to_the_setup_script(args, stack, venv):
+    # not the variables of a `make test-fast STACK=...` this test may run under
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ('MAKEFLAGS', 'MFLAGS', 'MAKELEVEL', 'STACK', 'VENV', 'T2R_STACK', 'T2R_VENV')
+    }
     proc = subprocess.run(
         ['make', '-n', '--no-print-directory', '-C', str(REPO), 'test-fast', *args],
         capture_output=True,
         text=True,
         timeout=60,
+        env=env,
     )
     assert proc.returncode == 0, proc.stderr
     setup_line, pytest_line = proc.stdout.splitlines()[:2]

@@ -190,3 +190,31 @@ def test_a_text_model_whose_weights_would_run_code_is_one_line_naming_the_file(t
     assert text.startswith(f'{folder / "pytorch_model.bin"}: refused to load')
     assert 'system' in text and 'weights_only=False' not in text and '\n' not in text
     assert not marker.exists()
+
+
+def test_plain_bin_weights_load_or_are_one_line_saying_why(tmp_path):
+    """Plain ``pytorch_model.bin`` weights: transformers 5 / torch 2.13 loads them; transformers
+    4.50+ refuses every ``.bin`` under torch < 2.6 (openmmlab-2.1), which is one line."""
+    import shutil
+
+    import torch
+    from packaging.version import Version
+
+    from t2r_plugin.models.text_encoders import load_text_model, resolve_text_model
+
+    folder = tmp_path / 'model'
+    shutil.copytree(resolve_text_model(None), folder)
+    want = load_text_model(str(folder)).state_dict()
+    for path in folder.glob('*.safetensors'):
+        path.unlink()
+    torch.save(want, folder / 'pytorch_model.bin')
+    try:
+        model = load_text_model(str(folder))
+    except ValueError as err:
+        text = str(err)
+        assert Version(torch.__version__.split('+')[0]) < Version('2.6'), text
+        assert text.startswith(f'{folder / "pytorch_model.bin"}: refused to load')
+        assert 'torch >= 2.6' in text and 'global' not in text and '\n' not in text
+    else:
+        got = model.state_dict()
+        assert set(got) == set(want) and all(torch.equal(got[k], want[k]) for k in want)

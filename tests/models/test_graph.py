@@ -84,7 +84,8 @@ def test_no_pass_per_offset():
     # records a fixed set plus 3 per halving step (log2 of the class size, per axis).
     def num_nodes(n):
         x = torch.randn(1, 1, n, n, requires_grad=True)
-        seen, stack = set(), [max_relative_aggregate(x, 2).grad_fn]
+        out = max_relative_aggregate(x, 2)  # kept: torch 2.1 frees a custom node with its output
+        seen, stack = set(), [out.grad_fn]
         while stack:
             fn = stack.pop()
             if fn is None or fn in seen:

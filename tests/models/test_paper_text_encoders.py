@@ -8,6 +8,7 @@ tokenizer trained on the spot, written with ``save_pretrained`` and loaded by pa
 import pytest
 import torch
 from huggingface_hub import constants
+from transformers.utils import hub as transformers_hub
 
 import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.models import HFTextEncoder, masked_max_pool, masked_mean_pool
@@ -52,7 +53,8 @@ def test_loads_the_family_by_path_with_its_own_tokenizer(family):
     model_cls, tok_cls, first, last, pad = FAMILIES[name]
     enc = HFTextEncoder(str(folder), max_length=30)
     assert type(enc.encoder).__name__ == model_cls
-    assert type(enc.tokenizer.tokenizer).__name__ == tok_cls
+    # transformers 4 names its tokenizers-backed classes ...Fast; 5 has only those, unsuffixed
+    assert type(enc.tokenizer.tokenizer).__name__.removesuffix('Fast') == tok_cls
     assert enc.out_channels == 32
 
     ids, mask = enc.tokenizer(PROMPTS, torch.device('cpu'))
@@ -134,6 +136,9 @@ def test_frozen_by_default_and_trainable_by_flag(family):
 def test_paper_model_missing_is_one_line_that_says_what_to_do(tmp_path, monkeypatch):
     # An empty Hugging Face cache and no downloads: the state of a machine without the weights.
     monkeypatch.setattr(constants, 'HF_HUB_CACHE', str(tmp_path / 'hub'))
+    monkeypatch.setattr(
+        transformers_hub, 'TRANSFORMERS_CACHE', str(tmp_path / 'hub'), raising=False
+    )
     monkeypatch.setattr(constants, 'HF_HUB_OFFLINE', True)
     with pytest.raises(FileNotFoundError) as err:
         HFTextEncoder(PAPER_TEXT_MODEL)
@@ -156,6 +161,8 @@ def test_hub_ids_are_resolved_as_transformers_does(tiny_albert, tmp_path, monkey
     (cache / 'models--someone--tiny-albert' / 'refs').mkdir()
     (cache / 'models--someone--tiny-albert' / 'refs' / 'main').write_text('0' * 40)
     monkeypatch.setattr(constants, 'HF_HUB_CACHE', str(cache))
+    # transformers 4 copies the cache folder at import (what HF_HUB_CACHE set before it gives)
+    monkeypatch.setattr(transformers_hub, 'TRANSFORMERS_CACHE', str(cache), raising=False)
     monkeypatch.setattr(constants, 'HF_HUB_OFFLINE', True)
     assert resolve_text_model('someone/tiny-albert') == 'someone/tiny-albert'
     enc = HFTextEncoder('someone/tiny-albert', cache_size=0)
