@@ -1,4 +1,4 @@
-"""Small fixes for the pinned OpenMMLab stack, applied when the plugin registers.
+"""Small fixes for the two tested stacks (README "Installation"), applied at registration.
 
 :func:`apply_all` runs once, from :mod:`t2r_plugin.registration` (a config's
 ``custom_imports``, the first use of a registry, ``import t2r_plugin.registration``). The
