@@ -243,3 +243,35 @@ def test_clear_errors():
         ValueError, match="has points_camera but sensor_voxel_layers has no 'camera'"
     ):
         model.data_preprocessor(data, False)
+
+
+def test_a_heatmap_prior_reading_the_radar_motion_map_answers_k_prompts_as_k_single_runs():
+    """The prior's motion map reads the radar points of each prompt's frame, also when the
+    text-routed fusion expands K prompts of one frame (``predict_prompts``)."""
+    cfg, pcr = multi_sensor_model_cfg(FUSIONS['routed'])
+    cfg.model.heatmap_prior = dict(
+        type='PromptHeatmapPrior',
+        point_cloud_range=pcr,
+        word_buckets=64,
+        quantity_buckets=32,
+        motion_map=dict(points_key='points', velocity_column=5, time_column=6),
+    )
+    torch.manual_seed(0)
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    prior = model.heatmap_prior
+    with torch.no_grad():  # as after some training: every term of the prior non-zero
+        for layer in (prior.w_motion, prior.word_coefficients, prior.quantity_coefficients):
+            torch.nn.init.normal_(layer.weight, std=0.2)
+    model.eval()
+    data = batch([multi_sensor_frame(pcr, 0)])
+    prompts = ['the cars approaching us', 'the cars farther than 5 m moving away', 'any car']
+    multi = model.predict_prompts(clone_batch(data), prompts)
+    answers = []
+    for prompt, got in zip(prompts, multi, strict=True):
+        single = clone_batch(data)
+        single['data_samples'][0].set_metainfo(dict(prompt=prompt))
+        want = predict(model, single)[0].pred_instances_3d
+        assert_same_detections(got.pred_instances_3d, want)
+        answers.append(want.scores_3d)
+    assert not all(torch.equal(answers[0], a) for a in answers[1:])  # the prompts differ

@@ -1,8 +1,9 @@
 # T-RadarNet on Talk2Radar Radar5 with the paper's GGF plus a Prompt Heatmap Prior (PHP, not the
 # paper's: issue 26): a prompt-predicted bias on the CenterPoint heatmap logits, linear in every
-# BEV cell's position (x, y, range, azimuth, soft steps) and in a projection of its features, so
-# left/right, depth and motion words raise the heatmap where they hold and lower it elsewhere
-# (t2r_plugin/models/text_fusion/heatmap_prior.py). Measured at demo size in
+# BEV cell's position (x, y, range, azimuth, soft steps), in a projection of its features, in soft
+# steps at the lengths and speeds the prompt names and in the radar's per-cell Doppler and trail
+# velocity, so left/right, depth and motion words raise the heatmap where they hold and lower it
+# elsewhere (t2r_plugin/models/text_fusion/heatmap_prior.py). Measured at demo size in
 # benchmarks/prompt_following.py (configs/demo/*_ggf-php_*); not trained at this size here.
 _base_ = ['./t-radarnet_pillar016_second_dfpn_ggf_4xb4-cosine-80e_talk2radar-radar5.py']
 
@@ -15,6 +16,9 @@ model = dict(
         x_step=2.5,
         y_step=1.5,
         word_buckets=4096,
+        quantity_buckets=1024,
+        # radar columns x, y, z, RCS, v_r, v_r_compensated, time (scans; VoD's radar ~13 Hz)
+        motion_map=dict(velocity_column=5, time_column=6, scan_period=0.077, kernel=3),
         loss_weight=1.0,
     )
 )
