@@ -177,6 +177,33 @@ def test_place_prior_moves_the_answer_between_left_and_right_prompts():
     assert logits[1][right] > logits[1][left] + 2.0  # "right": the right object
 
 
+def test_shared_coefficients_give_every_class_the_same_place_motion_and_quantity_terms():
+    prior = build(
+        n=3, shared_coefficients=True, word_buckets=64, quantity_buckets=32, motion_map={}
+    )
+    assert prior.w_place.out_features == prior.num_position  # one set, not one per class
+    with torch.no_grad():
+        for layer in (
+            prior.w_place,
+            prior.w_motion,
+            prior.w_quantity,
+            prior.word_coefficients,
+            prior.quantity_coefficients,
+        ):
+            nn.init.normal_(layer.weight, std=0.1)
+    x = torch.randn(2, 8, 6, 6)
+    pts = torch.zeros(4, 7)
+    pts[:, 0], pts[:, 1], pts[:, 5] = torch.tensor([10.0, 20, 30, 40]), 3.0, -2.0
+    prompts = ['the cars on the left closer than 20 m', 'the pedestrians approaching us']
+    with torch.no_grad():
+        bias = prior(x, random_text_features(2), prompts, [pts, pts])
+        assert bias.shape == (2, 3, 6, 6) and bias.abs().sum() > 0
+        assert torch.allclose(bias[:, 0], bias[:, 1]) and torch.allclose(bias[:, 0], bias[:, 2])
+        nn.init.normal_(prior.w_content.weight, std=0.1)  # the content term stays per class
+        bias = prior(x, random_text_features(2), prompts, [pts, pts])
+        assert not torch.allclose(bias[:, 0], bias[:, 1])
+
+
 def _two_objects(c, h, w, first, second):
     """One feature blob at two cells (row, col): a 1x1 head scores both alike."""
     x = torch.zeros(1, c, h, w)
@@ -233,7 +260,7 @@ def test_quantity_steps_move_the_answer_between_depth_bands_they_never_saw():
         )
     assert unseen[0, 0][near] > unseen[0, 0][far] and unseen[1, 0][far] > unseen[1, 0][near]
     assert prior.quantity_context.weight.requires_grad
-    with pytest.raises(ValueError, match='needs the\s+prompts'):
+    with pytest.raises(ValueError, match=r'needs the\s+prompts'):
         prior(x, text)
 
 

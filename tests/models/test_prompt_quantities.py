@@ -29,7 +29,7 @@ def values(prompt):
 def test_values_kinds_and_units(prompt, expected):
     got = values(prompt)
     assert len(got) == len(expected)
-    for (v, k), (ev, ek) in zip(got, expected):
+    for (v, k), (ev, ek) in zip(got, expected, strict=True):
         assert k == ek and v == pytest.approx(ev, rel=1e-4)
 
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from t2r_plugin.models.layers.radar_motion import NUM_MOTION_CHANNELS, radar_motion_map
 from t2r_plugin.datasets.synthetic import synthesize_frame
+from t2r_plugin.models.layers.radar_motion import NUM_MOTION_CHANNELS, radar_motion_map
 
 PCR = [0, -10.0, -3, 20.0, 10.0, 2]  # 1 m cells on a 20 x 20 map
 

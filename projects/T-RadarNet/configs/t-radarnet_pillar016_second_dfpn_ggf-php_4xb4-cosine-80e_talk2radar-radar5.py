@@ -19,6 +19,9 @@ model = dict(
         quantity_buckets=1024,
         # radar columns x, y, z, RCS, v_r, v_r_compensated, time (scans; VoD's radar ~13 Hz)
         motion_map=dict(velocity_column=5, time_column=6, scan_period=0.077, kernel=3),
+        # "on the left" means the same for every class: one set of place / motion / quantity
+        # coefficients for all (the content and constant terms stay per class)
+        shared_coefficients=True,
         loss_weight=1.0,
     )
 )

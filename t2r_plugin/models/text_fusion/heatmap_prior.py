@@ -103,6 +103,9 @@ class PromptHeatmapPrior(BaseModule):
             ``'points'``; ``'points_<sensor>'`` in a multi-sensor detector): the per-cell
             Doppler and trail velocity of the radar, a further set of per-cell features with
             coefficients read from the prompt ("approaching", "standing still"). None: off.
+        shared_coefficients (bool): One set of place, motion and quantity coefficients for all
+            classes ("on the left" means the same for cars and pedestrians); the content and
+            constant terms stay per class.
         loss_weight (float): Weight of the prior's own heatmap loss in training
             (``σ(bias + init_logit)`` against the referents' heatmaps, with the head's heatmap
             loss; computed by ``TextConditioned3DDetector``); 0 trains it only through the
@@ -134,6 +137,7 @@ class PromptHeatmapPrior(BaseModule):
         length_softness: float = 1.0,
         speed_softness: float = 0.5,
         motion_map: Optional[dict] = None,
+        shared_coefficients: bool = False,
         loss_weight: float = 1.0,
         init_logit: float = -2.19,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
@@ -165,6 +169,9 @@ class PromptHeatmapPrior(BaseModule):
         self.in_channels = in_channels
         self.text_channels = text_channels
         self.num_classes = num_classes
+        # classes the place / motion / quantity coefficients are read for (1: shared)
+        self.num_coef = 1 if shared_coefficients else num_classes
+        num_coef = self.num_coef
         self.point_cloud_range = pcr
         self.content_channels = content_channels
         self.x_step = x_step
@@ -190,7 +197,7 @@ class PromptHeatmapPrior(BaseModule):
             self.motion_points_key = self.motion_map.pop('points_key', 'points')
             # fail at build time on a bad option, not at the first batch
             radar_motion_map([None], pcr, 1, 1, **self.motion_map)
-            self.w_motion = nn.Linear(token_channels, num_classes * NUM_MOTION_CHANNELS)
+            self.w_motion = nn.Linear(token_channels, num_coef * NUM_MOTION_CHANNELS)
         self.quantity_buckets = quantity_buckets
         self.max_quantities = max_quantities
         self.length_softness = float(length_softness)
@@ -200,20 +207,21 @@ class PromptHeatmapPrior(BaseModule):
         self.num_quantity_features = 2 + (2 if self.motion_map is not None else 0)
         if quantity_buckets:
             self.quantity_context = nn.EmbeddingBag(quantity_buckets, token_channels, mode='sum')
-            self.w_quantity = nn.Linear(token_channels, num_classes * self.num_quantity_features)
+            self.w_quantity = nn.Linear(token_channels, num_coef * self.num_quantity_features)
         if word_buckets:
             # each word's own coefficients of the place (and motion) maps: a word's rows get a
             # gradient only from the prompts that hold it, so "left" learns from every "left"
             # prompt undisturbed by the others (the dense maps below are shared by all words)
-            num_direct = self.num_position + (NUM_MOTION_CHANNELS if self.motion_map else 0)
+            num_motion = NUM_MOTION_CHANNELS if self.motion_map is not None else 0
+            num_direct = self.num_position + num_motion
             self.word_coefficients = nn.EmbeddingBag(
-                word_buckets, num_classes * num_direct, mode='sum'
+                word_buckets, num_coef * num_direct, mode='sum'
             )
         if quantity_buckets:
             self.quantity_coefficients = nn.EmbeddingBag(
-                quantity_buckets, num_classes * self.num_quantity_features, mode='sum'
+                quantity_buckets, num_coef * self.num_quantity_features, mode='sum'
             )
-        self.w_place = nn.Linear(token_channels, num_classes * self.num_position)
+        self.w_place = nn.Linear(token_channels, num_coef * self.num_position)
         self.w_content = nn.Linear(token_channels, num_classes * content_channels)
         self.w_bias = nn.Linear(token_channels, num_classes)
         self.content = ConvModule(
@@ -321,11 +329,11 @@ class PromptHeatmapPrior(BaseModule):
         # The place and content terms over the square root of the number of maps they sum
         # (K, P): a sum of K maps that each move by the learning rate per Adam step would move
         # the bias by several logits a step.
-        place = self.w_place(p).view(b, self.num_classes, self.num_position)
+        place = self.w_place(p).view(b, self.num_coef, self.num_position)
         direct = None
         if self.words is not None:  # each word's own coefficients, not divided by sqrt(K)
             direct = self.word_coefficients(*self._word_bags(prompts, p.device))
-            direct = direct.view(b, self.num_classes, -1)
+            direct = direct.view(b, self.num_coef, -1)
             place = place + direct[:, :, : self.num_position] * math.sqrt(self.num_position)
         bias = torch.einsum('bnk,khw->bnhw', place, pos) / math.sqrt(self.num_position)
         content = self.w_content(p).view(b, self.num_classes, self.content_channels)
@@ -343,7 +351,7 @@ class PromptHeatmapPrior(BaseModule):
                 )
             motion = radar_motion_map(points, self.point_cloud_range, h, w, **self.motion_map)
             motion = motion.to(device=x.device, dtype=x.dtype)  # (B, M, H, W)
-            coef = self.w_motion(p).view(b, self.num_classes, NUM_MOTION_CHANNELS)
+            coef = self.w_motion(p).view(b, self.num_coef, NUM_MOTION_CHANNELS)
             if direct is not None:
                 coef = coef + direct[:, :, self.num_position :] * math.sqrt(NUM_MOTION_CHANNELS)
             bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, motion) / math.sqrt(
@@ -384,7 +392,7 @@ class PromptHeatmapPrior(BaseModule):
                 values.append(q.value)
                 offsets.append(len(ids))
                 ids.extend(zlib.crc32(c.encode()) % self.quantity_buckets for c in q.context)
-        out = p.new_zeros(b, self.num_classes, height, width)
+        out = p.new_zeros(b, self.num_coef, height, width)
         if not rows:
             return out
         dev = p.device
@@ -394,7 +402,7 @@ class PromptHeatmapPrior(BaseModule):
         offsets_t = torch.tensor(offsets, dtype=torch.long, device=dev)
         ctx = self.quantity_context(ids_t, offsets_t)
         ctx = ctx + p.index_select(0, rows_t)  # (Q, T): the words around it and the prompt
-        coef = self.w_quantity(ctx).view(len(rows), self.num_classes, self.num_quantity_features)
+        coef = self.w_quantity(ctx).view(len(rows), self.num_coef, self.num_quantity_features)
         # the contexts' own coefficients, not divided by sqrt(F) (as the words' above)
         direct = self.quantity_coefficients(ids_t, offsets_t).view_as(coef)
         coef = coef + direct * math.sqrt(self.num_quantity_features)
