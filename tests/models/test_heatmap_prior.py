@@ -142,35 +142,14 @@ def test_place_prior_moves_the_answer_between_left_and_right_prompts():
     the right one (prompts differ only in which token feature is on, like "left"/"right")."""
     torch.manual_seed(0)
     c, h, w = 8, 16, 16
-    x = torch.zeros(1, c, h, w)
-    blob = torch.randn(c, generator=torch.Generator().manual_seed(0)).abs() + 0.5
     left, right = (12, 8), (3, 8)
-    x[0, :, left[0], left[1]] = blob
-    x[0, :, right[0], right[1]] = blob
-    x = x.expand(2, -1, -1, -1).contiguous()
+    x = _two_objects(c, h, w, left, right)
     tokens = torch.zeros(2, 2, 16)
     tokens[0, :, 0] = 1.0
     tokens[1, :, 1] = 1.0
     text = TextFeatures(tokens, torch.ones(2, 2, dtype=torch.bool), tokens.mean(1))
     prior = build(n=1, norm_cfg=dict(type='GN', num_groups=1))
-    head = nn.Conv2d(c, 1, 1)
-    target = torch.zeros(2, 1, h, w)
-    target[0, 0, left[0], left[1]] = 1
-    target[1, 0, right[0], right[1]] = 1
-    weight = torch.ones_like(target)
-    weight[:, :, [left[0], right[0]], 8] = 50.0  # the two object cells dominate the loss
-    opt = torch.optim.Adam(list(prior.parameters()) + list(head.parameters()), lr=0.02)
-    prior.train()
-    for _ in range(100):
-        logits = head(x) + prior(x, text)
-        loss = nn.functional.binary_cross_entropy_with_logits(logits, target, weight=weight)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    prior.eval()
-    with torch.no_grad():
-        plain = head(x)[:, 0]
-        logits = (head(x) + prior(x, text))[:, 0]
+    plain, logits = _fit(prior, x, text, None, [left, right])
     # the head alone cannot tell the two objects apart, whatever the prompt
     assert plain[0][left] == pytest.approx(plain[0][right].item(), abs=1e-5)
     assert logits[0][left] > logits[0][right] + 2.0  # "left": the left object
