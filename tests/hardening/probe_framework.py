@@ -211,7 +211,11 @@ def classify(c: Case, obs: Observed, ctx: Ctx):
         return 'clear error', text
     if c.check is not None and c.check(ctx, obs):
         return 'documented fallback', repr(obs.value)[:200]
-    return 'defect', 'silent wrong result: accepted'
+    # what was observed, for a case that fails only in some runs (the interrupt probes)
+    seen = f'value {obs.value!r}'[:120]
+    if getattr(obs, 'err', None):
+        seen += f', stderr ...{obs.err[-300:]!r}'
+    return 'defect', f'silent wrong result: accepted ({seen})'
 
 
 # --------------------------------------------------------------------------------------------
