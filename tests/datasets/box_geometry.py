@@ -32,3 +32,27 @@ def calib_matrix(path):
     r0[:3, :3] = rows['R0_rect'].reshape(3, 3)
     tr[:3, :4] = rows['Tr_velo_to_cam'].reshape(3, 4)
     return r0 @ tr
+
+
+#: Columns of the two sensors' clouds in the multi-sensor tests.
+LIDAR_COLUMNS = ['x', 'y', 'z', 'reflectance']
+RADAR_COLUMNS = ['x', 'y', 'z', 'RCS', 'v_r', 'v_r_compensated', 'time']
+
+
+def lidar_radar_pipeline(meta_keys=None):
+    """Load both sensors in the LiDAR frame, the boxes, and pack them (``points_radar``)."""
+    sensors = dict(
+        lidar=dict(use_features=LIDAR_COLUMNS),
+        radar=dict(folder='radar_5frames', use_features=RADAR_COLUMNS),
+    )
+    pack = dict(
+        type='PackMultiSensorInputs',
+        keys=['points', 'points_radar', 'gt_bboxes_3d', 'gt_labels_3d'],
+    )
+    if meta_keys is not None:
+        pack['meta_keys'] = tuple(meta_keys)
+    return [
+        dict(type='LoadMultiSensorPoints', sensors=sensors, points_sensor='lidar'),
+        dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True),
+        pack,
+    ]

@@ -21,7 +21,7 @@ from t2r_plugin.datasets.multi_sensor_converter import create_multi_sensor_info_
 from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.safe_load import load_info_file
 from tests import REPO
-from tests.datasets.box_geometry import calib_matrix, inside
+from tests.datasets.box_geometry import calib_matrix, inside, lidar_radar_pipeline
 
 SENSORS = ['radar_5frames', 'lidar']
 
@@ -61,19 +61,7 @@ def test_every_sample_names_both_sensors_with_the_frame_change(converted):
 def test_radar_points_fall_in_the_boxes_of_the_lidar_frame(converted):
     init_default_scope('mmdet3d')
     root, out = converted
-    radar_features = ['x', 'y', 'z', 'RCS', 'v_r', 'v_r_compensated', 'time']
-    sensors = dict(
-        lidar=dict(use_features=['x', 'y', 'z', 'reflectance']),
-        radar=dict(folder='radar_5frames', use_features=radar_features),
-    )
-    pipeline = [
-        dict(type='LoadMultiSensorPoints', sensors=sensors, points_sensor='lidar'),
-        dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True),
-        dict(
-            type='PackMultiSensorInputs',
-            keys=['points', 'points_radar', 'gt_bboxes_3d', 'gt_labels_3d'],
-        ),
-    ]
+    pipeline = lidar_radar_pipeline()
     dataset = DATASETS.build(
         dict(
             type='Talk2RadarDataset',

@@ -33,7 +33,7 @@ from t2r_plugin.datasets.synthetic.scene import LIDAR_ORIGIN
 from t2r_plugin.io.geometry import camera_box_corners
 from t2r_plugin.io.kitti import read_calib, write_calib
 from t2r_plugin.io.safe_load import load_info_file
-from tests.datasets.box_geometry import calib_matrix, inside
+from tests.datasets.box_geometry import calib_matrix, inside, lidar_radar_pipeline
 
 YAW = math.radians(12.0)
 #: The new LiDAR frame: a point p of the synthetic LiDAR frame is R p + t in it.
@@ -128,18 +128,7 @@ def camera_counts(root, fid, instances):
 def turned_dataset(turned):
     init_default_scope('mmdet3d')
     root, out = turned
-    sensors = dict(
-        lidar=dict(use_features=['x', 'y', 'z', 'reflectance']),
-        radar=dict(folder='radar_5frames', use_features=RADAR_FEATURES),
-    )
-    pipeline = [
-        dict(type='LoadMultiSensorPoints', sensors=sensors, points_sensor='lidar'),
-        dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True),
-        dict(
-            type='PackMultiSensorInputs',
-            keys=['points', 'points_radar', 'gt_bboxes_3d', 'gt_labels_3d'],
-        ),
-    ]
+    pipeline = lidar_radar_pipeline()
     return DATASETS.build(
         dict(
             type='Talk2RadarDataset',

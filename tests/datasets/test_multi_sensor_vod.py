@@ -22,7 +22,7 @@ from mmengine.registry import init_default_scope
 import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.io.safe_load import load_info_file
 from tests import REPO
-from tests.datasets.box_geometry import calib_matrix, inside
+from tests.datasets.box_geometry import calib_matrix, inside, lidar_radar_pipeline
 
 SENSORS = ['radar_5frames', 'lidar']
 CLASSES = ['Pedestrian', 'Cyclist', 'Car']
@@ -110,19 +110,7 @@ def test_one_info_per_frame_with_both_sensors_and_their_calibrations(converted):
 def test_the_boxes_are_in_the_lidar_frame_and_hold_the_radar_points(converted):
     init_default_scope('mmdet3d')
     data, out = converted
-    sensors = dict(
-        lidar=dict(use_features=LIDAR_FEATURES),
-        radar=dict(folder='radar_5frames', use_features=RADAR_FEATURES),
-    )
-    pipeline = [
-        dict(type='LoadMultiSensorPoints', sensors=sensors, points_sensor='lidar'),
-        dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True),
-        dict(
-            type='PackMultiSensorInputs',
-            keys=['points', 'points_radar', 'gt_bboxes_3d', 'gt_labels_3d'],
-            meta_keys=('frame_id',),
-        ),
-    ]
+    pipeline = lidar_radar_pipeline(meta_keys=('frame_id',))
     dataset = DATASETS.build(
         dict(
             type='VoDDataset',
