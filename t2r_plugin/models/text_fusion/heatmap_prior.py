@@ -3,18 +3,29 @@
 The CenterPoint head decides *where* an object is by its class heatmaps, and every layer before
 them is translation-equivariant: nothing in GGF (one gate vector per prompt, eq. 6) can make
 "on the left", "25 to 40 m away" or "approaching" raise the heatmap in one place and lower it
-in another. PHP adds, per prompt, class and BEV cell, a logit bias that is linear in two sets
-of per-cell features, with coefficients read from the prompt's tokens::
+in another. PHP adds, per prompt, class and BEV cell, a logit bias that is linear in sets of
+per-cell features, with coefficients read from the prompt::
 
     p          = LayerNorm(max_l MLP(token_l)) [+ Σ_w E[w]]           (B, T)   valid tokens
     bias[c]    = A_c(p) · φ(x, y) + D_c(p) · ψ(F) + b_c(p)             (B, N, H, W)
-                 (the first two over the square roots of K and P)
+               [+ M_c(p) · μ(radar)]                                   (motion_map)
+               [+ Σ_q Q_c(p + E_q[ctx_q]) · χ(n_q)]                    (quantity_buckets)
+                 (each over the square root of its number of features)
     heatmap[c] = heatmap[c] + bias[c]
 
 * ``φ`` (fixed, :func:`~t2r_plugin.models.layers.bev_position.bev_position_encoding`): x, y,
   range, azimuth and soft steps along x and y, whose differences make side and depth bands;
-* ``ψ`` (learned, a 1x1 conv of the head's input): what the features hold of the radar's
-  compensated radial velocity and the scans' trails ("approaching", "faster than 5 m/s").
+* ``ψ`` (learned, a 1x1 conv of the head's input): what the features hold of the object there;
+* ``μ`` (fixed, :func:`~t2r_plugin.models.layers.radar_motion.radar_motion_map`): the radar's
+  Doppler and scan-trail velocity around the cell ("approaching", "standing still");
+* ``χ(n)``: soft steps at each length or speed ``n`` the prompt names
+  (:func:`~.quantities.prompt_quantities`) of the cell's forward distance, range, Doppler and
+  trail speeds, with coefficients from the quantity's context ("between 5", "and 15").
+
+With ``word_buckets`` every word also has coefficients of its own for ``φ`` and ``μ`` (and
+every quantity context for ``χ``), added to ``A``, ``M`` and ``Q`` and not divided by the
+square roots: a row learns only from the prompts that hold its word. ``shared_coefficients``
+reads one set of place, motion and quantity coefficients for all classes.
 
 The prompt vector is a max over a token MLP, not a sentence embedding: MiniLM's pooled vectors
 of "the cars on the left" and "... on the right" have cosine 0.974 (FACTS §7), while the tokens
