@@ -110,6 +110,21 @@ def quiet(fn, *args, **kwargs):
 
 
 # ------------------------------------------------------------------------------ Python API
+
+
+def assert_two_cloud_pictures(show, page, frame):
+    """The picture has the camera view beside the BEV and the page counts both clouds."""
+    from PIL import Image
+
+    with Image.open(show) as img:
+        assert img.size[0] > 2 * img.size[1]  # the camera view beside the BEV
+    text = page.read_text(encoding='utf-8')
+    lidar = np.fromfile(frame['points']['lidar'], dtype=np.float32).reshape(-1, 4)
+    radar = np.fromfile(frame['points']['radar_5frames'], dtype=np.float32).reshape(-1, 7)
+    assert f'LiDAR points ({len(lidar)})' in text and f'radar points ({len(radar)})' in text
+    return text
+
+
 def test_clouds_reach_the_model_as_the_converted_dataset_gives_them(ms_inferencer, ms_frame):
     from mmdet3d.registry import DATASETS
 
@@ -264,7 +279,6 @@ def test_t2r_infer_single_sensor_points_still_take_a_plain_file(frame, checkpoin
 def test_t2r_infer_pictures_and_page_draw_both_clouds(
     ms_config, ms_checkpoint, ms_frame, tmp_path, capsys
 ):
-    from PIL import Image
 
     show, page = tmp_path / 'answer.png', tmp_path / 'answer.html'
     args = infer_args(ms_config, ms_checkpoint, ms_frame)
@@ -272,12 +286,7 @@ def test_t2r_infer_pictures_and_page_draw_both_clouds(
     assert main(args) == 0
     out = capsys.readouterr().out
     assert f'picture: {show}' in out and f'page: {page}' in out
-    with Image.open(show) as img:
-        assert img.size[0] > 2 * img.size[1]  # the camera view beside the BEV
-    text = page.read_text(encoding='utf-8')
-    lidar = np.fromfile(ms_frame['points']['lidar'], dtype=np.float32).reshape(-1, 4)
-    radar = np.fromfile(ms_frame['points']['radar_5frames'], dtype=np.float32).reshape(-1, 7)
-    assert f'LiDAR points ({len(lidar)})' in text and f'radar points ({len(radar)})' in text
+    text = assert_two_cloud_pictures(show, page, ms_frame)
     fid = ms_frame['id']
     assert f'{fid}.bin + {fid}.bin' in text  # the title names both files
 
@@ -351,7 +360,6 @@ def test_t2r_infer_early_fusion_with_two_sensors_and_with_one_missing(
     """The early-fusion config through the command: both clouds answered, reported and drawn
     (the picture's camera view and BEV, the page's two layers); a sensor left out is one line
     naming it (its test pipeline needs both), exit status 2 and no picture."""
-    from PIL import Image
 
     cfg, ckpt = ef_model
     show, page = tmp_path / 'answer.png', tmp_path / 'answer.html'
@@ -361,12 +369,7 @@ def test_t2r_infer_early_fusion_with_two_sensors_and_with_one_missing(
     out = capsys.readouterr().out
     assert 'sensors used: radar_5frames, lidar' in out
     assert json.loads((tmp_path / 'out.json').read_text())[0]['sensors_used'] == list(SENSORS)
-    with Image.open(show) as img:
-        assert img.size[0] > 2 * img.size[1]  # the camera view beside the BEV
-    text = page.read_text(encoding='utf-8')
-    lidar = np.fromfile(ms_frame['points']['lidar'], dtype=np.float32).reshape(-1, 4)
-    radar = np.fromfile(ms_frame['points']['radar_5frames'], dtype=np.float32).reshape(-1, 7)
-    assert f'LiDAR points ({len(lidar)})' in text and f'radar points ({len(radar)})' in text
+    assert_two_cloud_pictures(show, page, ms_frame)
 
     missing = tmp_path / 'missing.png'
     args = infer_args(cfg, ckpt, ms_frame, sensors=['lidar'], calibs=[])
