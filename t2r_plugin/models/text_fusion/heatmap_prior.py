@@ -267,11 +267,17 @@ class PromptHeatmapPrior(BaseModule):
         """:func:`bev_position_encoding` ``(K, H, W)`` of this module's range, cached."""
         return self.position(height, width, device)
 
-    def prompt_vector(self, text: TextFeatures, prompts: Optional[Sequence[str]] = None) -> Tensor:
+    def prompt_vector(
+        self,
+        text: TextFeatures,
+        prompts: Optional[Sequence[str]] = None,
+        bags: Optional[Tuple[Tensor, Tensor]] = None,
+    ) -> Tensor:
         """The prompt vector ``(B, T)``.
 
         The normalised max over the valid tokens of the token MLP, plus the sum of the word
-        table's rows of the prompt's words (with ``word_buckets``).
+        table's rows of the prompt's words (with ``word_buckets``; ``bags``: their ids and
+        offsets as :meth:`_word_bags` gives them, if already computed).
 
         Raises:
             ValueError: The module has a word table and ``prompts`` is not one per row.
@@ -287,7 +293,7 @@ class PromptHeatmapPrior(BaseModule):
                 f'themselves, one per map (got {None if prompts is None else len(prompts)} '
                 f'for {p.shape[0]})'
             )
-        return p + self.words(*self._word_bags(prompts, p.device))
+        return p + self.words(*(bags if bags is not None else self._word_bags(prompts, p.device)))
 
     def _word_bags(self, prompts: Sequence[str], device: torch.device) -> Tuple[Tensor, Tensor]:
         """The prompts' word ids, flat, and the offset of each prompt's (for EmbeddingBag)."""
@@ -335,7 +341,11 @@ class PromptHeatmapPrior(BaseModule):
                 f'for {x.shape[0]} maps (expected width {self.text_channels})'
             )
         b, _, h, w = x.shape
-        p = self.prompt_vector(text, prompts)  # (B, T)
+        # the prompts' hashed words, once for the word table and the words' own coefficients
+        bags = None
+        if self.words is not None and prompts is not None and len(prompts) == b:
+            bags = self._word_bags(prompts, x.device)
+        p = self.prompt_vector(text, prompts, bags)  # (B, T)
         pos = self.position_encoding(h, w, x.device).to(x.dtype)  # (K, H, W)
         # The place and content terms over the square root of the number of maps they sum
         # (K, P): a sum of K maps that each move by the learning rate per Adam step would move
@@ -343,7 +353,7 @@ class PromptHeatmapPrior(BaseModule):
         place = self.w_place(p).view(b, self.num_coef, self.num_position)
         direct = None
         if self.words is not None:  # each word's own coefficients, not divided by sqrt(K)
-            direct = self.word_coefficients(*self._word_bags(prompts, p.device))
+            direct = self.word_coefficients(*bags)
             direct = direct.view(b, self.num_coef, -1)
             place = place + direct[:, :, : self.num_position] * math.sqrt(self.num_position)
         bias = torch.einsum('bnk,khw->bnhw', place, pos) / math.sqrt(self.num_position)
