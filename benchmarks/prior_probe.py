@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import glob
 import json
-import math
 import os
 import os.path as osp
 import time
@@ -211,15 +210,12 @@ def _bias(prior, store, idx):
 
 def proxy_contrasts(cache, prior=None) -> Dict[str, Dict[str, float]]:
     """``{wording: {attribute: contrast}}`` of the proxy answers (module docstring)."""
-    from t2r_plugin.evaluation.functional.prompt_following import (
-        answer_satisfies,
-        contrast,
-    )
+    from t2r_plugin.evaluation.functional.prompt_following import PromptAnswer, summarize
 
     cf, pcr = cache['cf'], cache['pcr']
     classes = ('Pedestrian', 'Cyclist', 'Car')
     h, w = cf['x'].shape[-2:]
-    answers: List[tuple] = []
+    answers: List[PromptAnswer] = []
     with torch.no_grad():
         for k in range(0, cf['x'].shape[0], 16):
             idx = list(range(k, min(k + 16, cf['x'].shape[0])))
@@ -227,7 +223,7 @@ def proxy_contrasts(cache, prior=None) -> Dict[str, Dict[str, float]]:
             if prior is not None:
                 logits = logits + _bias(prior, cf, idx)
             for j, i in enumerate(idx):
-                fid, _ = cf['meta'][i]
+                fid, prompt = cf['meta'][i]
                 scores = logits[j].sigmoid()
                 centers, values, labels = [], [], []
                 for o in cf['objects'][fid]:
@@ -242,32 +238,20 @@ def proxy_contrasts(cache, prior=None) -> Dict[str, Dict[str, float]]:
                             values.append(s)
                             labels.append(c)
                 answers.append(
-                    (np.array(centers).reshape(-1, 2), np.array(values), np.array(labels))
+                    PromptAnswer(
+                        fid,
+                        prompt,
+                        np.array(centers).reshape(-1, 2),
+                        np.array(values, dtype=np.float64),
+                        np.array(labels, dtype=np.int64),
+                    )
                 )
-    groups: Dict[tuple, Dict[str, int]] = {}
-    for i, (fid, p) in enumerate(cf['meta']):
-        key = (p.wording, p.attribute, fid, p.category if p.attribute != 'class' else '')
-        groups.setdefault(key, {})[p.value] = i
-    out: Dict[str, Dict[str, float]] = {}
-    for wording in ('grammar', 'paraphrase'):
-        out[wording] = {}
-        for attribute in ATTRIBUTES:
-            asked, opposite = [], []
-            for (wd, att, fid, _), by_value in groups.items():
-                if wd != wording or att != attribute:
-                    continue
-                for a, ia in by_value.items():
-                    for b, ib in by_value.items():
-                        if a == b:
-                            continue
-                        for target, i in ((asked, ia), (opposite, ib)):
-                            centers, values, labels = answers[i]
-                            sat = answer_satisfies(
-                                attribute, a, centers, labels, cf['objects'][fid], classes
-                            )
-                            target.append((values, sat))
-            out[wording][attribute] = contrast(asked, opposite) if asked else math.nan
-    return out
+    # the benchmark's own pairing and pooling
+    summary = summarize(answers, cf['objects'], classes)
+    return {
+        wording: {a: summary[wording][a]['contrast'] for a in ATTRIBUTES}
+        for wording in ('grammar', 'paraphrase')
+    }
 
 
 def main() -> None:
