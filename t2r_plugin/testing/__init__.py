@@ -10,7 +10,7 @@ test. One module per job:
 * :mod:`~t2r_plugin.testing.text_models`: tiny ALBERT / RoBERTa model folders
   (:func:`write_tiny_albert`, :func:`write_tiny_roberta`) and :func:`use_text_model`;
 * :mod:`~t2r_plugin.testing.configs`: config loading, grid shrinking for CPU tests and
-  :func:`short_run`;
+  :func:`short_run`, :func:`train_and_validate_briefly`;
 * :mod:`~t2r_plugin.testing.vod_labels`: VoD label folders that exercise every rule of the
   protocol (:func:`random_label_frames`, :func:`write_label_folders`) and the official devkit
   on them (:func:`run_vod_devkit`);
@@ -31,6 +31,7 @@ from .configs import (
     set_pillar_size,
     short_run,
     shrink_point_cloud_range,
+    train_and_validate_briefly,
     write_inheriting_config,
 )
 from .reference import assert_same_detections, max_relative_per_offset, single_thread
@@ -75,6 +76,7 @@ __all__ = [
     'shrink_point_cloud_range',
     'set_pillar_size',
     'short_run',
+    'train_and_validate_briefly',
     'random_label_frames',
     'write_label_folders',
     'run_vod_devkit',

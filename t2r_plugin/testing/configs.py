@@ -103,6 +103,49 @@ def short_run(
     return cfg
 
 
+def train_and_validate_briefly(
+    cfg: 'Config', work_dir: Union[str, Path], name: str, iters: int = 2, batch_size: int = 2
+):
+    """Train a config as shipped for ``iters`` iterations and validate once, on one thread.
+
+    Unlike :func:`short_run`, the config keeps its data root, schedule types, evaluator and
+    ``runner_type``; only the loop length (the training loop validates after its last
+    iteration), the batch size, the loader workers (none) and the pictures (not drawn) change.
+
+    Args:
+        cfg: The loaded config, ``data_root`` already pointed at the test set.
+        work_dir: Where the run writes.
+        name: The run's ``experiment_name`` prefix (a unique suffix is added, so that runs
+            of one test session do not share mmengine's logger).
+        iters: Training iterations.
+        batch_size: Training batch size.
+
+    Returns:
+        The trained ``Runner`` (its message hub holds ``train/loss`` and ``val/<metric>``).
+    """
+    import uuid
+
+    from mmengine.registry import RUNNERS
+
+    import t2r_plugin.registration  # noqa: F401
+
+    from .reference import single_thread
+
+    cfg.work_dir = str(work_dir)
+    cfg.experiment_name = f'{name}_{uuid.uuid4().hex[:8]}'
+    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=iters, val_interval=iters)
+    for key in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
+        cfg[key].update(num_workers=0, persistent_workers=False)
+    cfg.train_dataloader.batch_size = batch_size
+    cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
+    if cfg.get('visualizer') is not None:
+        cfg.visualizer.pop('name', None)  # one visualizer instance name per process
+    with single_thread():
+        runner = RUNNERS.build(cfg)
+        runner.train()
+    return runner
+
+
 def _grid(pcr: Sequence[float], voxel: Sequence[float]) -> Tuple[int, int, int]:
     return tuple(int(round((pcr[i + 3] - pcr[i]) / voxel[i])) for i in range(3))
 

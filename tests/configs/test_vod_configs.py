@@ -4,7 +4,6 @@ evaluating as shipped on synthetic data laid out as the VoD release (``t2r synth
 
 import math
 import re
-import tempfile
 from pathlib import Path
 
 import pytest
@@ -12,7 +11,7 @@ from mmengine import load as mmengine_load
 from mmengine.config import Config
 
 from t2r_plugin.datasets.vod_converter import create_info_files
-from t2r_plugin.testing import single_thread
+from t2r_plugin.testing import train_and_validate_briefly
 from tests import REPO
 
 CONFIGS = {
@@ -24,9 +23,13 @@ CONFIGS = {
 }
 #: The text-blind floor of the Talk2Radar benchmark: trained on VoD, evaluated on prompts.
 NO_TEXT = 'configs/vod/pointpillars_hv_secfpn_no-text_4xb4-cosine-80e_talk2radar-radar5.py'
+#: LiDAR + Radar5 in one cloud (issue 21); trained in tests/datasets/test_multi_sensor_vod.py
+#: on the two-sensor conversion it names.
+EARLY_FUSION = 'configs/vod/pointpillars_hv_secfpn_early-fusion_4xb4-cosine-80e_vod-lidar-radar5.py'
 #: mmdet3d's naming convention as configs/README.md has it.
 NAME = re.compile(
-    r'^[a-z0-9-]+_[a-z0-9]+(_[a-z0-9-]+)*_\d+xb\d+-[a-z0-9-]+_(vod|talk2radar)-(radar5|lidar)\.py$'
+    r'^[a-z0-9-]+_[a-z0-9]+(_[a-z0-9-]+)*_\d+xb\d+-[a-z0-9-]+_(vod|talk2radar)'
+    r'-(radar5|lidar|lidar-radar5)\.py$'
 )
 
 
@@ -40,7 +43,7 @@ def voxel_encoder(cfg):
 
 def test_every_vod_config_is_listed_and_named_by_the_convention():
     shipped = sorted(p.name for p in (REPO / 'configs/vod').glob('*.py'))
-    assert shipped == sorted(Path(p).name for p in [*CONFIGS.values(), NO_TEXT])
+    assert shipped == sorted(Path(p).name for p in [*CONFIGS.values(), NO_TEXT, EARLY_FUSION])
     for name in shipped:
         assert NAME.match(name), name
 
@@ -93,27 +96,6 @@ def test_each_model_base_inherits_the_stock_mmdet3d_model():
     ]
 
 
-def short_run(cfg, tmp_path, name):
-    """Train ``cfg`` for 2 iterations of batch 2 (no loader workers) and validate once; the
-    runner is built from the config as shipped otherwise (``runner_type`` included)."""
-    from mmengine.registry import RUNNERS
-
-    import t2r_plugin.registration  # noqa: F401
-
-    cfg.work_dir = str(tmp_path / 'work')
-    cfg.experiment_name = f'{name}_{Path(tempfile.mkdtemp(dir=tmp_path)).name}'
-    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=2, val_interval=2)
-    for key in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
-        cfg[key].update(num_workers=0, persistent_workers=False)
-    cfg.train_dataloader.batch_size = 2
-    cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
-    cfg.visualizer.pop('name', None)
-    with single_thread():
-        runner = RUNNERS.build(cfg)
-        runner.train()
-    return runner
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize('name', list(CONFIGS))
 def test_config_trains_and_evaluates_on_the_vod_layout(name, vod_set, tmp_path):
@@ -125,7 +107,7 @@ def test_config_trains_and_evaluates_on_the_vod_layout(name, vod_set, tmp_path):
         create_info_files(data.root, 'lidar', str(Path(data.root) / 'lidar'), with_prompts=False)
     cfg = load(name)
     cfg.data_root = data.root + '/'
-    runner = short_run(cfg, tmp_path, name)
+    runner = train_and_validate_briefly(cfg, tmp_path / 'work', name)
     losses = runner.message_hub.get_scalar('train/loss').data[0]
     assert len(losses) == 2 and all(math.isfinite(v) for v in losses)
     figures = {
@@ -154,7 +136,7 @@ def test_no_text_floor_trains_on_vod_and_evaluates_talk2radar_prompts(
     assert cfg.val_evaluator == dict(type='Talk2RadarMetric')
     cfg.data_root = vod_set.root + '/'
     cfg.val_dataloader.dataset.data_root = synthetic_set.root + '/'
-    runner = short_run(cfg, tmp_path, 'no-text')
+    runner = train_and_validate_briefly(cfg, tmp_path / 'work', 'no-text')
     scalars = runner.message_hub.log_scalars
     prompts = len(mmengine_load(synthetic_set.infos['val'])['data_list'])
     assert scalars['val/Talk2Radar/num_samples'].current() == prompts

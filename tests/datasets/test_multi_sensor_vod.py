@@ -12,7 +12,6 @@ import os
 import os.path as osp
 import subprocess
 import sys
-import uuid
 
 import numpy as np
 import pytest
@@ -220,38 +219,17 @@ def test_no_prompts_folders_that_disagree_are_errors_naming_both_files(vod_set, 
     assert not out.exists()
 
 
-def early_fusion_vod_config(data_root):
-    """The shipped VoD LiDAR PointPillars config with early fusion: one cloud of both sensors
-    (x, y, z, RCS, v_r, v_r_compensated, time, reflectance, is_radar, is_lidar) on the
-    ``--sensors --no-prompts`` infos; the rest as shipped."""
-    from t2r_plugin.testing import load_config
-
-    cfg = load_config(REPO / 'configs/vod/pointpillars_hv_secfpn_4xb4-cosine-80e_vod-lidar.py')
-    load_points = dict(
-        type='LoadMultiSensorPoints',
-        sensors=dict(
-            radar=dict(folder='radar_5frames', use_features=RADAR_FEATURES),
-            lidar=dict(folder='lidar', use_features=LIDAR_FEATURES),
-        ),
-        early_fusion=True,
-    )
-    for key in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
-        dataset = cfg[key].dataset
-        dataset.ann_file = dataset.ann_file.replace('lidar/', 'lidar-radar5/')
-        dataset.pipeline = [
-            load_points if t['type'] == 'LoadTalk2RadarPoints' else t for t in dataset.pipeline
-        ]
-    cfg.model.voxel_encoder.in_channels = 3 + 4 + 1 + 2
-    cfg.data_root = str(data_root) + '/'
-    return cfg
+#: The shipped VoD early-fusion config (one cloud of both sensors, 10 features).
+EARLY_FUSION_CONFIG = (
+    REPO / 'configs/vod/pointpillars_hv_secfpn_early-fusion_4xb4-cosine-80e_vod-lidar-radar5.py'
+)
 
 
 @pytest.mark.slow
 def test_early_fusion_pointpillars_trains_and_validates_on_the_conversion(converted, tmp_path):
-    from mmengine.registry import RUNNERS
-
-    import t2r_plugin.registration  # noqa: F401
-    from t2r_plugin.testing import single_thread
+    """The shipped early-fusion config, as shipped but for the data root and a 2-iteration
+    loop, on the ``--sensors --no-prompts`` conversion."""
+    from t2r_plugin.testing import load_config, train_and_validate_briefly
 
     data, out = converted
     root = tmp_path / 'vod'
@@ -260,22 +238,15 @@ def test_early_fusion_pointpillars_trains_and_validates_on_the_conversion(conver
     for sensor in SENSORS:
         os.symlink(osp.join(data.root, sensor), root / sensor)
     os.symlink(out, root / 'lidar-radar5')
-    cfg = early_fusion_vod_config(root)
-    cfg.work_dir = str(tmp_path / 'work')
-    cfg.experiment_name = f'early_fusion_{uuid.uuid4().hex[:8]}'
-    cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=2, val_interval=2)
-    for key in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
-        cfg[key].update(num_workers=0, persistent_workers=False)
-    cfg.train_dataloader.batch_size = 2
-    cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
-    cfg.visualizer.pop('name', None)
-    with single_thread():
-        runner = RUNNERS.build(cfg)
-        sample = runner.train_dataloader.dataset[0]
-        points = sample['inputs']['points'].numpy()
-        assert points.shape[1] == 10
-        assert points[:, 8].sum() > 0 and points[:, 9].sum() > 0  # both sensors in the cloud
-        runner.train()
+    cfg = load_config(EARLY_FUSION_CONFIG)
+    assert cfg.model.voxel_encoder.in_channels == 3 + 4 + 1 + 2
+    cfg.data_root = str(root) + '/'
+    init_default_scope('mmdet3d')
+    sample = DATASETS.build(dict(cfg.train_dataloader.dataset, data_root=cfg.data_root))[0]
+    points = sample['inputs']['points'].numpy()
+    assert points.shape[1] == 10
+    assert points[:, 8].sum() > 0 and points[:, 9].sum() > 0  # both sensors in the cloud
+    runner = train_and_validate_briefly(cfg, tmp_path / 'work', 'early_fusion')
     losses = runner.message_hub.get_scalar('train/loss').data[0]
     assert len(losses) == 2 and all(math.isfinite(v) for v in losses)
     value = runner.message_hub.log_scalars['val/VoD/EAA/mAP_3d_R11'].current()
