@@ -121,6 +121,9 @@ def write_json(name: str, result: Dict[str, object], out_dir: Optional[Path] = N
 
 # ---------------------------------------------------------------------- synthetic data
 SENSOR = 'radar_5frames'
+LIDAR = 'lidar'
+#: Folder (under the data root) of the radar + LiDAR infos, as the multi-sensor configs name it.
+MULTI_SENSOR_INFOS = 'lidar-radar5'
 
 
 def work_folder(work_dir: Optional[str]):
@@ -140,19 +143,36 @@ def make_synthetic_set(
     seed: int = 0,
     prompts_per_frame: int = 3,
     prompt_sampling: str = 'random',
+    lidar: bool = False,
 ) -> dict:
     """Write a synthetic Talk2Radar set under ``root`` and its info files (``t2r synth`` +
-    ``t2r create-data``, as the tests do); returns the generator's summary."""
+    ``t2r create-data``, as the tests do); returns the generator's summary.
+
+    ``lidar``: also the LiDAR folder of the same scenes, its own infos (``<root>/lidar/``) and
+    the two-sensor infos (``t2r create-data --sensors radar_5frames,lidar``, boxes in the
+    LiDAR frame) under ``<root>/`` + `MULTI_SENSOR_INFOS`.
+    """
     from t2r_plugin.testing import write_synthetic_set
 
-    return write_synthetic_set(
+    summary = write_synthetic_set(
         root,
         frames,
         seed=seed,
         sensor=SENSOR,
         prompts_per_frame=prompts_per_frame,
         prompt_sampling=prompt_sampling,
+        sensors=[LIDAR] if lidar else None,
     ).summary
+    if lidar:
+        from t2r_plugin.datasets.multi_sensor_converter import create_multi_sensor_info_files
+        from t2r_plugin.datasets.vod_converter import create_info_files
+
+        quiet = dict(log=lambda message: None)
+        create_info_files(root, LIDAR, os.path.join(root, LIDAR), **quiet)
+        create_multi_sensor_info_files(
+            root, [SENSOR, LIDAR], os.path.join(root, MULTI_SENSOR_INFOS), **quiet
+        )
+    return summary
 
 
 def build_split(cfg, root: str, split: str, loader: str):

@@ -64,7 +64,25 @@ FUSIONS = {
     'hdp': dict(type='HadamardFusion'),
     'mhca': dict(type='CrossAttentionFusion', num_heads=8),
     'pgf': 'pgf',  # the shipped PGF demo config as it is
+    # the sensors (issue 21): T-RadarNet (GGF) on the LiDAR of the same scenes, and on both
+    'lidar': 'ggf',
+    'early-fusion': 'ggf',
+    'concat': 'ggf',
+    'text-routed': 'ggf',
 }
+#: Sensor fusion of each two-sensor variant (None: early fusion, one flagged cloud).
+SENSOR_FUSIONS = {
+    'early-fusion': None,
+    'concat': dict(type='ConcatConvSensorFusion'),
+    'text-routed': dict(type='TextRoutedSensorFusion'),
+}
+#: Variants that read the LiDAR folder (the data then has it and its infos).
+LIDAR_VARIANTS = ('lidar', *SENSOR_FUSIONS)
+LIDAR_FEATURES = ['x', 'y', 'z', 'reflectance']
+#: Points per pillar of the LiDAR (the paper's LiDAR setting; the radar keeps the demo's).
+LIDAR_PILLAR_POINTS = 32
+#: Training-time sensor dropout of the two-branch variants (as the shipped configs).
+SENSOR_DROPOUT = 0.1
 HEADLINE = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11', 'EAA/mAOS_R11', 'DCA/mAOS_R11')
 #: Training augmentations compared by ``--augment-effect``: the paper configs' flip only, and
 #: the flip followed by the prompt-aware rotation / scaling (the demo's dataset-base pipeline).
@@ -107,6 +125,10 @@ def variant_config(
     )
     if isinstance(fusion, dict):
         cfg.model.fusion.stage = dict(fusion)
+    if name == 'lidar':
+        lidar_only(cfg)
+    elif name in SENSOR_FUSIONS:
+        two_sensors(cfg, SENSOR_FUSIONS[name])
     if name == 'no-text':
         vod_training(cfg, vod_root(data_root))
     if augment is not None:
@@ -119,6 +141,136 @@ def variant_config(
             raise ValueError(f'augment must be one of {AUGMENTS}, got {augment!r}')
     cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
     return cfg
+
+
+def _set_infos(cfg, folder: str) -> None:
+    for split, loader in (('train', 'train_dataloader'), ('val', 'val_dataloader')):
+        cfg[loader].dataset.ann_file = f'{folder}/talk2radar_infos_{split}.pkl'
+    cfg.test_dataloader.dataset.ann_file = cfg.val_dataloader.dataset.ann_file
+
+
+def lidar_only(cfg) -> None:
+    """The demo T-RadarNet on the LiDAR folder (x, y, z, reflectance), as the project's
+    ``..._talk2radar-lidar.py`` config is the Radar5 one on the LiDAR, in place."""
+    from common import LIDAR
+
+    _set_infos(cfg, LIDAR)
+    for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
+        for t in cfg[loader].dataset.pipeline:
+            if t['type'] == 'LoadTalk2RadarPoints':
+                t['use_features'] = list(LIDAR_FEATURES)
+    cfg.model.data_preprocessor.voxel_layer.max_num_points = LIDAR_PILLAR_POINTS
+    cfg.model.pts_voxel_encoder.in_channels = len(LIDAR_FEATURES)
+
+
+def two_sensors(cfg, sensor_fusion: Optional[dict]) -> None:
+    """The demo T-RadarNet on radar + LiDAR, in place: the demo-size counterpart of
+    ``projects/T-RadarNet/configs/multi_sensor/`` (the same loading, joint augmentation and
+    packing; ``sensor_fusion`` None: early fusion into the stock branch, else a LiDAR pillar
+    branch on the same grid merged with the radar's by that module, with sensor dropout).
+
+    Every augmentation of the demo (prompt-aware flip, rotation / scaling, range filter,
+    shuffle) runs once on both clouds and the boxes (``MultiSensorAugment``); the test
+    pipeline accepts a missing sensor, as the shipped configs' does.
+    """
+    from common import LIDAR, MULTI_SENSOR_INFOS, SENSOR
+
+    _set_infos(cfg, MULTI_SENSOR_INFOS)
+    train = cfg.train_dataloader.dataset.pipeline
+    radar_features = list(train[0]['use_features'])
+    sensors = dict(
+        radar=dict(folder=SENSOR, use_features=radar_features),
+        lidar=dict(folder=LIDAR, use_features=list(LIDAR_FEATURES)),
+    )
+    early = sensor_fusion is None
+    load = dict(type='LoadMultiSensorPoints', sensors=sensors, backend_args=None)
+    load.update(early_fusion=True) if early else load.update(points_sensor='radar')
+    pack = train[-1]
+    meta_keys = (*pack['meta_keys'], 'sensor_point_counts', 'sensors')
+    keys = ['points'] if early else ['points', 'points_lidar']
+    pack_type = 'Pack3DDetInputs' if early else 'PackMultiSensorInputs'
+    boxes = [t for t in train if t['type'] in ('LoadAnnotations3D', 'ObjectRangeFilter')]
+    joint = [t for t in train[1:-1] if t not in boxes]
+    cfg.train_dataloader.dataset.pipeline = [
+        load,
+        boxes[0],
+        dict(type='MultiSensorAugment', transforms=joint),
+        *boxes[1:],
+        dict(type=pack_type, keys=[*keys, 'gt_bboxes_3d', 'gt_labels_3d'], meta_keys=meta_keys),
+    ]
+    test = cfg.val_dataloader.dataset.pipeline
+    test_pipeline = [
+        dict(load, allow_missing=True),
+        dict(type='MultiSensorAugment', transforms=list(test[1:-1])),
+        dict(type=pack_type, keys=keys, meta_keys=meta_keys),
+    ]
+    cfg.val_dataloader.dataset.pipeline = test_pipeline
+    cfg.test_dataloader.dataset.pipeline = [dict(t) for t in test_pipeline]
+    model = cfg.model
+    if early:  # x, y, z, RCS, v_r, v_r_comp, time, reflectance, is_radar, is_lidar
+        model.data_preprocessor.voxel_layer.max_num_points = LIDAR_PILLAR_POINTS
+        model.pts_voxel_encoder.in_channels = len(radar_features) + 1 + 2
+        return
+    voxel_layer = dict(model.data_preprocessor.voxel_layer, max_num_points=LIDAR_PILLAR_POINTS)
+    model.type = 'MultiSensorTextConditioned3DDetector'
+    model.data_preprocessor.type = 'MultiSensorDataPreprocessor'
+    model.data_preprocessor.sensor_voxel_layers = dict(lidar=voxel_layer)
+    model.reference_sensor = 'radar'
+    model.sensors = dict(
+        lidar=dict(
+            voxel_encoder=dict(model.pts_voxel_encoder, in_channels=len(LIDAR_FEATURES)),
+            middle_encoder=dict(model.pts_middle_encoder),
+        )
+    )
+    model.sensor_fusion = dict(sensor_fusion)
+    model.sensor_dropout = SENSOR_DROPOUT
+
+
+#: The sensors dropped at inference, one at a time, from every two-sensor model.
+DROPPED = ('lidar', 'radar')
+
+
+def dropped_infos(sensor: str) -> str:
+    """The val infos (relative to the data root) without ``sensor``'s points."""
+    from common import MULTI_SENSOR_INFOS
+
+    return f'{MULTI_SENSOR_INFOS}/talk2radar_infos_val_no-{sensor}.pkl'
+
+
+def write_dropped_sensor_infos(data_root: str) -> None:
+    """Write, for each of `DROPPED`, the two-sensor val infos with that sensor's entry
+    removed from every sample (what a frame whose file is missing gives the loader)."""
+    import pickle
+
+    from common import LIDAR, MULTI_SENSOR_INFOS, SENSOR
+    from t2r_plugin.io.outputs import atomic_write
+    from t2r_plugin.io.safe_load import load_info_file
+
+    folders = dict(radar=SENSOR, lidar=LIDAR)
+    infos = load_info_file(osp.join(data_root, MULTI_SENSOR_INFOS, 'talk2radar_infos_val.pkl'))
+    for sensor in DROPPED:
+        kept = dict(infos)
+        kept['data_list'] = [
+            dict(d, sensors={k: v for k, v in d['sensors'].items() if k != folders[sensor]})
+            for d in infos['data_list']
+        ]
+        atomic_write(
+            osp.join(data_root, dropped_infos(sensor)), lambda f, obj=kept: pickle.dump(obj, f)
+        )
+
+
+def evaluate_without(cfg, sensor: str, iters: int) -> Dict[str, float]:
+    """Validate the checkpoint a run of ``cfg`` saved on the val prompts without
+    ``sensor``'s points (`write_dropped_sensor_infos`)."""
+    import copy
+
+    from mmengine.registry import RUNNERS
+
+    cfg = copy.deepcopy(cfg)
+    cfg.val_dataloader.dataset.ann_file = dropped_infos(sensor)
+    cfg.load_from = osp.join(cfg.work_dir, f'iter_{iters}.pth')
+    cfg.work_dir = osp.join(cfg.work_dir, f'no-{sensor}')
+    return RUNNERS.build(cfg).val()
 
 
 def vod_root(data_root: str) -> str:
@@ -216,9 +368,16 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     work, tmp = work_folder(args.work_dir)
     data_root = osp.join(work, 'data')
     t0 = time.time()
+    lidar = not args.augment_effect and any(v in LIDAR_VARIANTS for v in args.variants)
     summary = make_synthetic_set(
-        data_root, args.frames, seed=args.seed, prompts_per_frame=args.prompts_per_frame
+        data_root,
+        args.frames,
+        seed=args.seed,
+        prompts_per_frame=args.prompts_per_frame,
+        lidar=lidar,
     )
+    if lidar:
+        write_dropped_sensor_infos(data_root)
     if 'no-text' in args.variants and not args.augment_effect:
         write_vod_layout(data_root, args.frames, args.seed)
     data_seconds = time.time() - t0
@@ -234,6 +393,10 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     else:
         plan = [(name, name, None) for name in args.variants]
     labels = [label for label, _, _ in plan]
+    # each two-sensor model again on the same prompts with one sensor's points gone
+    for label, variant, _ in plan:
+        if variant in SENSOR_FUSIONS:
+            labels += [f'{label}/no-{sensor}' for sensor in DROPPED]
     runs: Dict[str, List[Dict[str, float]]] = {}
     failures: Dict[str, List[str]] = {}
     seconds: Dict[str, List[float]] = {}
@@ -263,6 +426,11 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
                 metrics = None
             if metrics is not None:
                 runs.setdefault(name, []).append(metrics)
+                if variant in SENSOR_FUSIONS:
+                    for sensor in DROPPED:
+                        print(f'[grounding] {name} (seed {seed}) without the {sensor}', flush=True)
+                        dropped = strip(evaluate_without(cfg, sensor, args.iters))
+                        runs.setdefault(f'{name}/no-{sensor}', []).append(dropped)
             seconds.setdefault(name, []).append(time.time() - t0)
     if tmp is not None:
         tmp.cleanup()
