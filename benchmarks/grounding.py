@@ -16,7 +16,17 @@ same seed, same data order), with mmengine's Runner:
   multi-head cross-attention (the paper's ablation, as in projects/T-RadarNet/configs/ablation);
 * ``pgf``: T-RadarNet with Place-Gated Fusion (``t2r_plugin.demo.PGF_DEMO_CONFIG``: the fusion
   and the frame-grouped sampler of that config; ``benchmarks/prompt_following.py`` measures
-  whether the answers follow the prompt's place, depth and motion).
+  whether the answers follow the prompt's place, depth and motion);
+* the sensors (issue 21), written with the LiDAR folder of the same scenes and its infos
+  (``t2r create-data --sensor lidar`` and ``--sensors radar_5frames,lidar``; boxes in the
+  LiDAR frame): ``lidar`` (T-RadarNet on the LiDAR, x, y, z, reflectance, N = 32 per pillar),
+  ``early-fusion`` (one flagged cloud of both, 10 features, into the stock branch),
+  ``concat`` and ``text-routed`` (a LiDAR pillar branch on the same grid merged with the
+  radar's by ``ConcatConvSensorFusion`` / ``TextRoutedSensorFusion``, 10 % sensor dropout),
+  the demo-size counterparts of ``projects/T-RadarNet/configs/multi_sensor/``; ``t-radarnet``
+  is the radar-only row. Each two-sensor model is validated again on the same prompts with
+  the LiDAR's and then the radar's points removed (columns ``NAME/no-lidar``,
+  ``NAME/no-radar``).
 
 Each model is evaluated with ``Talk2RadarMetric`` on the held-out validation prompts (frames
 the models never saw): EAA and DCA 3D mAP (11 recall points), per prompt type (motion / depth /
@@ -31,6 +41,7 @@ config), and prints both and the difference (``flip+rotscale`` minus ``flip``).
 
     python benchmarks/grounding.py [--frames 3334] [--iters 1000] [--variants ...]
     python benchmarks/grounding.py --augment-effect [--frames 3334] [--iters 1000]
+    python benchmarks/grounding.py --variants t-radarnet lidar early-fusion concat text-routed
     python benchmarks/grounding.py --frames 60 --iters 20 --val-samples 24   # smoke size
 """
 
