@@ -175,8 +175,9 @@ def make_synthetic_set(
     return summary
 
 
-def build_split(cfg, root: str, split: str, loader: str):
-    """The ``loader`` dataloader's dataset of ``cfg`` pointed at split ``split`` of ``root``."""
+def build_split(cfg, root: str, split: str, loader: str, info_dir: str = SENSOR):
+    """The ``loader`` dataloader's dataset of ``cfg`` pointed at split ``split`` of ``root``
+    (the infos in ``<root>/<info_dir>/``)."""
     import copy
 
     from mmdet3d.registry import DATASETS
@@ -184,7 +185,7 @@ def build_split(cfg, root: str, split: str, loader: str):
     ds_cfg = copy.deepcopy(cfg[loader].dataset)
     ds_cfg.pop('indices', None)
     ds_cfg.data_root = root
-    ds_cfg.ann_file = f'{SENSOR}/talk2radar_infos_{split}.pkl'
+    ds_cfg.ann_file = f'{info_dir}/talk2radar_infos_{split}.pkl'
     return DATASETS.build(ds_cfg)
 
 

@@ -15,11 +15,19 @@ each for three variants:
 * ``t-radarnet``: the full model (prompt encoder + GGF);
 * ``t-radarnet, text cached``: the same model with the batch's prompt features computed
   once beforehand, so the difference to the text-blind model is GGF only;
-* ``text-blind``: the stock CenterPoint with the same weights.
+* ``text-blind``: the stock CenterPoint with the same weights;
 
-Ratios are against ``text-blind`` measured in the same run. Target: GGF-only <= 1.2x.
+and with ``--multi-sensor`` a fourth, timed in the same turns:
 
-    python benchmarks/model_speed.py [--device cpu|cuda] [--reps 5] [--skip-train]
+* ``lidar + radar5, text-routed``: the paper-grid LiDAR + Radar5 T-RadarNet
+  (`MULTI_SENSOR_CONFIG`: the same model with a LiDAR pillar branch and the text-routed
+  sensor fusion) on the same frames and prompts with both clouds, its ratio against
+  ``t-radarnet`` (the single-sensor model).
+
+Ratios are against ``text-blind`` measured in the same run. Targets for the GGF-only ratio:
+training step <= 1.15x, inference <= 1.10x.
+
+    python benchmarks/model_speed.py [--device cpu|cuda] [--reps 5] [--skip-train] [--multi-sensor]
 """
 
 from __future__ import annotations
@@ -39,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import (  # noqa: E402
     HEAD_DCN_CHOICES,
     HEAD_DCN_HELP,
+    MULTI_SENSOR_INFOS,
     ROOT,
     apply_head_dcn,
     build_split,
@@ -56,8 +65,15 @@ PAPER_CONFIG = (
     'projects/T-RadarNet/configs/'
     't-radarnet_pillar016_second_dfpn_ggf_minilm_4xb4-cosine-80e_talk2radar-radar5.py'
 )
-TARGET_GGF_RATIO = 1.2
+MULTI_SENSOR_CONFIG = (
+    'projects/T-RadarNet/configs/multi_sensor/'
+    't-radarnet_pillar016_second_dfpn_ggf_minilm_text-routed_4xb4-cosine-80e_'
+    'talk2radar-lidar-radar5.py'
+)
+#: GGF-only ratio (text cached / text-blind) targets per task.
+TARGET_GGF_RATIO = {'training step': 1.15, 'inference': 1.10}
 VARIANTS = ('t-radarnet', 't-radarnet, text cached', 'text-blind')
+MULTI_SENSOR = 'lidar + radar5, text-routed'
 
 
 def build_models(config: str, device: str, head_dcn: str = 'auto'):
@@ -121,6 +137,41 @@ def variant_calls(text_model, blind_model, prompts: List[str], run) -> Dict[str,
     }
 
 
+def build_multi_sensor_model(device: str, head_dcn: str = 'auto'):
+    """The paper-grid LiDAR + Radar5 text-routed model (`MULTI_SENSOR_CONFIG`)."""
+    from mmdet3d.registry import MODELS
+    from mmengine.config import Config
+    from mmengine.registry import init_default_scope
+
+    cfg = Config.fromfile(str(ROOT / MULTI_SENSOR_CONFIG))
+    cfg.head_dcn = apply_head_dcn(cfg.model, head_dcn, device)
+    init_default_scope('mmdet3d')
+    torch.manual_seed(0)
+    model = MODELS.build(copy.deepcopy(cfg.model))
+    model.init_weights()
+    return cfg, model.to(device)
+
+
+def task_rows(task: str, batch: int, times: Dict[str, List[float]]) -> List[dict]:
+    """One row per variant: median seconds, ratio to ``text-blind`` (and the multi-sensor
+    model's to the single-sensor ``t-radarnet``)."""
+    med = medians(times)
+    rows = []
+    for name in times:
+        row = dict(
+            task=task,
+            batch=batch,
+            variant=name,
+            seconds=med[name],
+            ratio_vs_text_blind=med[name] / med['text-blind'],
+            times_s=times[name],
+        )
+        if name == MULTI_SENSOR:
+            row['ratio_vs_single_sensor'] = med[name] / med['t-radarnet']
+        rows.append(row)
+    return rows
+
+
 def count_params(model) -> int:
     return sum(p.numel() for p in model.parameters())
 
@@ -132,6 +183,11 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     parser.add_argument('--config', default=PAPER_CONFIG)
     parser.add_argument('--train-batch', type=int, default=4)
     parser.add_argument('--skip-train', action='store_true')
+    parser.add_argument(
+        '--multi-sensor',
+        action='store_true',
+        help='also time the LiDAR + Radar5 text-routed model against the radar-only one',
+    )
     parser.add_argument('--head-dcn', default='auto', choices=HEAD_DCN_CHOICES, help=HEAD_DCN_HELP)
     parser.add_argument('--out', type=Path, default=None, help='results folder')
     args = parser.parse_args(argv)
@@ -140,12 +196,35 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     from mmengine.optim import OptimWrapper
 
     cfg, text_model, blind_model = build_models(args.config, device, args.head_dcn)
+    multi = None
+    if args.multi_sensor:
+        multi_cfg, multi_model = build_multi_sensor_model(device, args.head_dcn)
     with tempfile.TemporaryDirectory() as root:
-        make_synthetic_set(root, frames=24, seed=0)
+        make_synthetic_set(root, frames=24, seed=0, lidar=args.multi_sensor)
         val = build_split(cfg, root, 'val', 'test_dataloader')
         train = build_split(cfg, root, 'train', 'train_dataloader')
+        train_ids = list(range(min(args.train_batch, len(train))))
         infer_batch = collate(val, [0])
-        train_batch = collate(train, list(range(min(args.train_batch, len(train)))))
+        train_batch = collate(train, train_ids)
+        if args.multi_sensor:
+            # the same samples (frame, prompt) with both clouds, in the LiDAR frame
+            multi = dict(
+                inference=collate(
+                    build_split(multi_cfg, root, 'val', 'test_dataloader', MULTI_SENSOR_INFOS),
+                    [0],
+                ),
+                train=collate(
+                    build_split(multi_cfg, root, 'train', 'train_dataloader', MULTI_SENSOR_INFOS),
+                    train_ids,
+                ),
+            )
+            for key, batch in (('inference', infer_batch), ('train', train_batch)):
+                # (the prompts may differ: the prompt-aware flip draws its own coin)
+                same = [s.metainfo['sample_idx'] for s in multi[key]['data_samples']] == [
+                    s.metainfo['sample_idx'] for s in batch['data_samples']
+                ]
+                if not same:
+                    raise RuntimeError(f'multi-sensor {key} batch: not the same samples')
     # Points are loaded into memory by the pipeline; the folder is no longer needed.
     infer_prompts = [s.metainfo['prompt'] for s in infer_batch['data_samples']]
     train_prompts = [s.metainfo['prompt'] for s in train_batch['data_samples']]
@@ -160,23 +239,20 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         with torch.no_grad():
             model.test_step(copy.copy(infer_batch))
 
-    times = time_interleaved(
-        variant_calls(text_model, blind_model, infer_prompts, infer), device, args.reps
-    )
-    med = medians(times)
-    for name in VARIANTS:
-        rows.append(
-            dict(
-                task='inference',
-                batch=1,
-                variant=name,
-                seconds=med[name],
-                ratio_vs_text_blind=med[name] / med['text-blind'],
-                times_s=times[name],
-            )
-        )
+    calls = variant_calls(text_model, blind_model, infer_prompts, infer)
+    if multi is not None:
+        multi_model.eval()
+
+        def infer_multi():
+            with torch.no_grad():
+                multi_model.test_step(copy.copy(multi['inference']))
+
+        calls[MULTI_SENSOR] = infer_multi
+    times = time_interleaved(calls, device, args.reps)
+    rows += task_rows('inference', 1, times)
     print(
-        '.. inference, batch 1: ' + ', '.join(f'{n} {med[n] * 1e3:.0f} ms' for n in VARIANTS),
+        '.. inference, batch 1: '
+        + ', '.join(f'{n} {s * 1e3:.0f} ms' for n, s in medians(times).items()),
         flush=True,
     )
 
@@ -184,57 +260,55 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     if not args.skip_train:
         text_model.train()
         blind_model.train()
+        models = [text_model, blind_model] + ([multi_model] if multi is not None else [])
         wrappers = {
             id(m): OptimWrapper(
                 torch.optim.AdamW(
                     [p for p in m.parameters() if p.requires_grad], lr=1e-4, weight_decay=5e-4
                 )
             )
-            for m in (text_model, blind_model)
+            for m in models
         }
 
-        def step(model):
-            model.train_step(copy.copy(train_batch), wrappers[id(model)])
+        def step(model, batch=train_batch):
+            model.train_step(copy.copy(batch), wrappers[id(model)])
 
-        times = time_interleaved(
-            variant_calls(text_model, blind_model, train_prompts, step), device, args.reps
-        )
-        med = medians(times)
-        for name in VARIANTS:
-            rows.append(
-                dict(
-                    task='training step',
-                    batch=len(train_prompts),
-                    variant=name,
-                    seconds=med[name],
-                    ratio_vs_text_blind=med[name] / med['text-blind'],
-                    times_s=times[name],
-                )
-            )
+        calls = variant_calls(text_model, blind_model, train_prompts, step)
+        if multi is not None:
+            multi_model.train()
+            calls[MULTI_SENSOR] = lambda: step(multi_model, multi['train'])
+        times = time_interleaved(calls, device, args.reps)
+        rows += task_rows('training step', len(train_prompts), times)
 
-    header = f'{"task":<15}{"B":>3} {"variant":<26}{"ms":>10}{"x text-blind":>14}'
+    header = f'{"task":<15}{"B":>3} {"variant":<30}{"ms":>10}{"x text-blind":>14}'
     print(
         f'\nT-RadarNet at the paper grid (320x320 pillars), device {device}, median of '
         f'{args.reps}; frame of {num_points} points; head deformable conv {cfg.head_dcn}\n'
         f'{header}\n' + '-' * len(header)
     )
     for r in rows:
+        extra = (
+            f'  ({r["ratio_vs_single_sensor"]:.2f}x t-radarnet)'
+            if 'ratio_vs_single_sensor' in r
+            else ''
+        )
         print(
-            f'{r["task"]:<15}{r["batch"]:>3} {r["variant"]:<26}{r["seconds"] * 1e3:>10.1f}'
-            f'{r["ratio_vs_text_blind"]:>13.2f}x'
+            f'{r["task"]:<15}{r["batch"]:>3} {r["variant"]:<30}{r["seconds"] * 1e3:>10.1f}'
+            f'{r["ratio_vs_text_blind"]:>13.2f}x{extra}'
         )
     ggf = {
         r['task']: r['ratio_vs_text_blind']
         for r in rows
         if r['variant'] == 't-radarnet, text cached'
     }
-    ok = all(v <= TARGET_GGF_RATIO for v in ggf.values())
-    print(
-        ('PASS' if ok else 'FAIL')
-        + ' GGF-only overhead (text cached / text-blind): '
-        + ', '.join(f'{k} {v:.2f}x' for k, v in ggf.items())
-        + f' (target <= {TARGET_GGF_RATIO}x)'
-    )
+    verdicts = {task: ratio <= TARGET_GGF_RATIO[task] for task, ratio in ggf.items()}
+    for task, ratio in ggf.items():
+        print(
+            ('PASS' if verdicts[task] else 'FAIL')
+            + f' GGF-only overhead (text cached / text-blind), {task}: {ratio:.2f}x'
+            + f' (target <= {TARGET_GGF_RATIO[task]}x)'
+        )
+    ok = all(verdicts.values())
 
     result = dict(
         benchmark='model_speed',
@@ -254,6 +328,8 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         ggf_only_ratio=ggf,
         target_ggf_only_ratio=TARGET_GGF_RATIO,
         passed=ok,
+        passed_per_task=verdicts,
+        multi_sensor_config=MULTI_SENSOR_CONFIG if multi is not None else None,
     )
     path = write_json(f'model_speed-{device.split(":")[0]}', result, args.out)
     print(f'wrote {path}')

@@ -106,12 +106,29 @@ def model_row(result: dict) -> Tuple[str, str]:
         value = f'{full["seconds"] * scale:.0f} ms' if unit == 'ms' else f'{full["seconds"]:.2f} s'
         parts.append(f'{task} (batch {full["batch"]}) {value}, {full["ratio_vs_text_blind"]:.2f}×')
     ggf = result.get('ggf_only_ratio') or {}
-    if ggf:
+    target = result.get('target_ggf_only_ratio', 1.2)
+    if ggf and isinstance(target, dict):  # a target per task
+        verdicts = result.get('passed_per_task') or {}
+        parts.append(
+            'GGF alone (prompt features cached) '
+            + ', '.join(
+                f'{task} {ratio:.2f}× (target ≤ {target[task]}×: '
+                f'{"PASS" if verdicts.get(task) else "FAIL"})'
+                for task, ratio in ggf.items()
+            )
+        )
+    elif ggf:
         verdict = 'PASS' if result.get('passed') else 'FAIL'
         parts.append(
             'GGF alone (prompt features cached) '
             + ' / '.join(f'{v:.2f}×' for v in ggf.values())
-            + f' (target ≤ {result.get("target_ggf_only_ratio", 1.2)}×: {verdict})'
+            + f' (target ≤ {target}×: {verdict})'
+        )
+    multi = [r for r in result['rows'] if 'ratio_vs_single_sensor' in r]
+    if multi:
+        parts.append(
+            'LiDAR + Radar5 text-routed vs radar-only T-RadarNet: '
+            + ', '.join(f'{r["task"]} {r["ratio_vs_single_sensor"]:.2f}×' for r in multi)
         )
     what = (
         f'`{result.get("command", "model_speed.py")}`: T-RadarNet at the paper grid (320×320) vs '
