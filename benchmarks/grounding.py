@@ -22,7 +22,8 @@ same seed, same data order), with mmengine's Runner:
   LiDAR frame): ``lidar`` (T-RadarNet on the LiDAR, x, y, z, reflectance, N = 32 per pillar),
   ``early-fusion`` (one flagged cloud of both, 10 features, into the stock branch),
   ``concat`` and ``text-routed`` (a LiDAR pillar branch on the same grid merged with the
-  radar's by ``ConcatConvSensorFusion`` / ``TextRoutedSensorFusion``, 10 % sensor dropout),
+  radar's by ``ConcatConvSensorFusion`` / ``TextRoutedSensorFusion``, 10 % sensor dropout;
+  ``text-routed-floor``: the routing with ``min_weight=0.2``),
   the demo-size counterparts of ``projects/T-RadarNet/configs/multi_sensor/``; ``t-radarnet``
   is the radar-only row. Each two-sensor model is validated again on the same prompts with
   the LiDAR's and then the radar's points removed (columns ``NAME/no-lidar``,
@@ -80,12 +81,15 @@ FUSIONS = {
     'early-fusion': 'ggf',
     'concat': 'ggf',
     'text-routed': 'ggf',
+    'text-routed-floor': 'ggf',
 }
 #: Sensor fusion of each two-sensor variant (None: early fusion, one flagged cloud).
 SENSOR_FUSIONS = {
     'early-fusion': None,
     'concat': dict(type='ConcatConvSensorFusion'),
     'text-routed': dict(type='TextRoutedSensorFusion'),
+    # every present sensor keeps at least this weight (the plain softmax collapsed onto the LiDAR)
+    'text-routed-floor': dict(type='TextRoutedSensorFusion', min_weight=0.2),
 }
 #: Variants that read the LiDAR folder (the data then has it and its infos).
 LIDAR_VARIANTS = ('lidar', *SENSOR_FUSIONS)

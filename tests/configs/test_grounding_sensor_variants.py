@@ -46,13 +46,15 @@ def data_root(bench, tmp_path_factory):
     return root
 
 
+TWO_BRANCHES = ('MultiSensorTextConditionedCenterPoint', {'points': 7, 'points_lidar': 4})
 #: variant -> (detector class, point keys of a sample and their widths)
 EXPECTED = {
     't-radarnet': ('TextConditionedCenterPoint', {'points': 7}),
     'lidar': ('TextConditionedCenterPoint', {'points': 4}),
     'early-fusion': ('TextConditionedCenterPoint', {'points': 10}),
-    'concat': ('MultiSensorTextConditionedCenterPoint', {'points': 7, 'points_lidar': 4}),
-    'text-routed': ('MultiSensorTextConditionedCenterPoint', {'points': 7, 'points_lidar': 4}),
+    'concat': TWO_BRANCHES,
+    'text-routed': TWO_BRANCHES,
+    'text-routed-floor': TWO_BRANCHES,
 }
 
 
@@ -66,7 +68,9 @@ def test_each_sensor_variant_reads_its_data_and_answers(name, bench, data_root, 
     model = MODELS.build(cfg.model)
     assert type(model).__name__ == cls
     if name in bench.SENSOR_FUSIONS and bench.SENSOR_FUSIONS[name] is not None:
-        assert type(model.sensor_fusion).__name__ == bench.SENSOR_FUSIONS[name]['type']
+        fusion = bench.SENSOR_FUSIONS[name]
+        assert type(model.sensor_fusion).__name__ == fusion['type']
+        assert getattr(model.sensor_fusion, 'min_weight', 0.0) == fusion.get('min_weight', 0.0)
     datasets = {}
     for split in ('train_dataloader', 'val_dataloader'):
         ds = dict(cfg[split].dataset, data_root=data_root)

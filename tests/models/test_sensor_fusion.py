@@ -119,3 +119,37 @@ def test_clear_errors():
         ConcatConvSensorFusion(['radar', 'radar'], 4, 4)
     with pytest.raises(ValueError, match='1 in_channels for 2 sensors'):
         TextRoutedSensorFusion(SENSORS, [4], 4, text_channels=CT)
+
+
+def test_a_weight_floor_keeps_every_present_sensor_and_still_sums_to_one():
+    torch.manual_seed(0)
+    common = dict(sensors=SENSORS, in_channels=[CHANNELS[s] for s in SENSORS], out_channels=C)
+    plain = TextRoutedSensorFusion(text_channels=CT, hidden_channels=8, **common).eval()
+    floored = TextRoutedSensorFusion(
+        text_channels=CT, hidden_channels=8, min_weight=0.2, **common
+    ).eval()
+    floored.load_state_dict(plain.state_dict())
+    # logits that put the radar at ~0 without a floor (a collapsed routing)
+    with torch.no_grad():
+        plain.text_logits[-1].bias.copy_(torch.tensor([-40.0, 40.0]))
+        floored.text_logits[-1].bias.copy_(torch.tensor([-40.0, 40.0]))
+    text = random_text_features(B, CT, seed=1)
+    valid = torch.tensor([[True, True], [True, False], [False, False]])
+    projected = plain.project(list(maps(0).values()), valid)
+    w_plain = plain.routing_weights(projected, valid, text)
+    w = floored.routing_weights(projected, valid, text)
+    assert w_plain[0, 0].max() < 1e-6
+    assert torch.allclose(w[0, 0], torch.full((H, W), 0.2))  # floored, not gone
+    assert torch.allclose(w[0].sum(0), torch.ones(H, W))
+    # w = m + (1 - n m) softmax, exactly
+    assert torch.allclose(w[0], 0.2 + 0.6 * w_plain[0])
+    # a lone sensor still gets all of it, and no sensor gets nothing
+    assert torch.equal(w[1, 0], torch.ones(H, W)) and torch.equal(w[1, 1], torch.zeros(H, W))
+    assert torch.equal(w[2], torch.zeros(2, H, W))
+    # the radar's features still reach the output (and its projection a gradient)
+    both = torch.ones(B, 2, dtype=torch.bool)
+    radar_changed = dict(maps(0), radar=maps(5)['radar'])
+    assert not torch.allclose(floored(maps(0), both, text), floored(radar_changed, both, text))
+    assert torch.allclose(plain(maps(0), both, text), plain(radar_changed, both, text), atol=1e-5)
+    with pytest.raises(ValueError, match=r'min_weight must be in \[0, 1/2\)'):
+        TextRoutedSensorFusion(text_channels=CT, min_weight=0.5, **common)

@@ -8,7 +8,14 @@ Each sensor's map is projected to ``C`` channels (1 x 1 conv, BN, ReLU). The wei
 of a per-sample logit ``t`` from the prompt (an MLP on the max-pooled token features: a
 prompt about motion or speed can lean on radar, one about shape on LiDAR) and a per-cell
 logit ``c`` from the projected maps (a 3 x 3 conv over their concatenation: where one sensor
-has returns and the other has none). The output is ``sum_s w_s * proj_s``. A missing sensor
+has returns and the other has none). The output is ``sum_s w_s * proj_s``.
+
+With ``min_weight = m > 0`` every present sensor keeps at least ``m`` at every cell:
+``w = m + (1 - n m) softmax``, ``n`` the number of present sensors (``m < 1 / S``). Without a
+floor the softmax can settle on one sensor everywhere, and then the other sensor's weight and
+its gradient both vanish: a text-routed model trained on synthetic radar + LiDAR came out with
+a mean radar weight of 2e-8 (benchmarks/README.md, "Grounding with radar, LiDAR and both").
+A missing sensor
 gets weight exactly 0 and its map is zeroed before the projection and after it, so neither its
 weight nor the output depend on what its branch produced; a sample with no sensor at all gets
 all-zero weights and a zero map.
@@ -41,6 +48,8 @@ class TextRoutedSensorFusion(BaseSensorFusion):
         text_pool: Sentence vector of the prompt: ``'max'`` (GGF's eq. 5), ``'avg'`` or
             ``'pooled'``.
         cell_kernel: Kernel of the per-cell logit convolution (odd).
+        min_weight: Floor of every present sensor's weight, in ``[0, 1 / S)`` (0: the plain
+            softmax).
         norm_cfg: Normalisation of the projections.
         init_cfg: mmengine initialisation config.
     """
@@ -56,6 +65,7 @@ class TextRoutedSensorFusion(BaseSensorFusion):
         hidden_channels: int = 64,
         text_pool: str = 'max',
         cell_kernel: int = 3,
+        min_weight: float = 0.0,
         norm_cfg: Optional[dict] = None,
         init_cfg: Optional[dict] = None,
     ) -> None:
@@ -63,6 +73,12 @@ class TextRoutedSensorFusion(BaseSensorFusion):
         check_text_pool(type(self).__name__, text_pool)
         if cell_kernel % 2 != 1:
             raise ValueError(f'TextRoutedSensorFusion: cell_kernel must be odd, got {cell_kernel}')
+        if not 0.0 <= float(min_weight) < 1.0 / len(self.sensors):
+            raise ValueError(
+                f'TextRoutedSensorFusion: min_weight must be in [0, 1/{len(self.sensors)}), '
+                f'got {min_weight}'
+            )
+        self.min_weight = float(min_weight)
         self.text_channels = int(text_channels)
         self.text_pool = text_pool
         norm_cfg = norm_cfg or dict(type='BN', eps=1e-3, momentum=0.01)
@@ -95,7 +111,7 @@ class TextRoutedSensorFusion(BaseSensorFusion):
 
         Returns:
             Weights summing to 1 over the sensors at every cell of a sample with at least one
-            sensor, all 0 in a sample with none.
+            sensor, each present sensor's at least ``min_weight``; all 0 in a sample with none.
         """
         if text.channels != self.text_channels:
             raise ValueError(
@@ -108,7 +124,12 @@ class TextRoutedSensorFusion(BaseSensorFusion):
         logits = logits.masked_fill(~mask, float('-inf'))
         # a sample without any sensor: finite logits, then zeroed weights (no NaN, no gradient)
         logits = torch.where(mask.any(1, keepdim=True), logits, torch.zeros_like(logits))
-        return logits.softmax(dim=1) * mask.to(logits.dtype)
+        present = mask.to(logits.dtype)
+        weights = logits.softmax(dim=1) * present
+        if self.min_weight > 0:
+            count = present.sum(dim=1, keepdim=True)  # (B, 1, 1, 1); 0 leaves zeros
+            weights = self.min_weight * present + (1 - self.min_weight * count) * weights
+        return weights
 
     def fuse(self, maps: List[Tensor], valid: Tensor, text: Optional[TextFeatures]) -> Tensor:
         """``sum_s w_s * proj_s``, ``(B, out_channels, H, W)``."""
