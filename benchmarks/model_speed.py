@@ -5,7 +5,8 @@ GGF on all stages, Deformable FPN, CenterPoint head with DCN separable head; the
 text encoder, as ALBERT weights cannot be downloaded here) and the same
 detector without text (``t2r_plugin.demo.text_blind``: same parts and weights, no text
 encoder, no fusion). Inputs are real frames of a small synthetic set written to a temporary
-folder and loaded through the config's own pipelines. Timed, in turns, median of ``--reps``:
+folder and loaded through the config's own pipelines. Timed in turns, median of
+``--infer-reps`` / ``--reps`` rounds (ratios: the median of the per-round ratios):
 
 * inference latency, batch 1 (``model.test_step``: voxelization .. NMS);
 * training step, batch 4 (``model.train_step`` with AdamW: forward, loss, backward, update);
@@ -35,8 +36,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import copy
+import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Dict, List, Optional
 
@@ -57,6 +60,7 @@ from common import (  # noqa: E402
     make_synthetic_set,
     medians,
     stack_versions,
+    sync,
     time_interleaved,
     write_json,
 )
@@ -152,9 +156,18 @@ def build_multi_sensor_model(device: str, head_dcn: str = 'auto'):
     return cfg, model.to(device)
 
 
+def paired_ratio(times: Dict[str, List[float]], name: str, baseline: str) -> float:
+    """Median over the rounds of ``name``'s time over ``baseline``'s in the same round.
+
+    The variants run in turns, so a round's two times share the machine's state; the ratio per
+    round cancels a load that drifts between rounds, which a ratio of medians does not.
+    """
+    return statistics.median(a / b for a, b in zip(times[name], times[baseline], strict=True))
+
+
 def task_rows(task: str, batch: int, times: Dict[str, List[float]]) -> List[dict]:
-    """One row per variant: median seconds, ratio to ``text-blind`` (and the multi-sensor
-    model's to the single-sensor ``t-radarnet``)."""
+    """One row per variant: median seconds, paired ratio to ``text-blind`` (and the
+    multi-sensor model's to the single-sensor ``t-radarnet``)."""
     med = medians(times)
     rows = []
     for name in times:
@@ -163,13 +176,54 @@ def task_rows(task: str, batch: int, times: Dict[str, List[float]]) -> List[dict
             batch=batch,
             variant=name,
             seconds=med[name],
-            ratio_vs_text_blind=med[name] / med['text-blind'],
+            ratio_vs_text_blind=paired_ratio(times, name, 'text-blind'),
             times_s=times[name],
         )
         if name == MULTI_SENSOR:
-            row['ratio_vs_single_sensor'] = med[name] / med['t-radarnet']
+            row['ratio_vs_single_sensor'] = paired_ratio(times, name, 't-radarnet')
         rows.append(row)
     return rows
+
+
+def captured_fusion_inputs(model, run) -> tuple:
+    """The ``(feats, text)`` that ``model.text_fusion`` receives while ``run()`` runs once."""
+    seen = []
+    handle = model.text_fusion.register_forward_pre_hook(
+        lambda module, args: seen.append(([f.detach().clone() for f in args[0]], args[1]))
+    )
+    try:
+        run()
+    finally:
+        handle.remove()
+    return seen[0]
+
+
+def fusion_alone_seconds(model, feats, text, train: bool, device: str, reps: int) -> float:
+    """Median seconds of the text fusion alone on captured inputs: forward (inference), or
+    forward and backward into its parameters and inputs (training)."""
+    fusion = model.text_fusion
+
+    def call():
+        if not train:
+            with torch.no_grad():
+                fusion(feats, text)
+            return
+        inputs = [f.requires_grad_(True) for f in feats]
+        out = fusion(inputs, text)
+        torch.autograd.backward([o.sum() for o in out])
+        fusion.zero_grad(set_to_none=True)
+        for f in inputs:
+            f.grad = None
+
+    call()
+    times = []
+    for _ in range(reps):
+        sync(device)
+        start = time.perf_counter()
+        call()
+        sync(device)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
 
 
 def count_params(model) -> int:
@@ -179,7 +233,14 @@ def count_params(model) -> int:
 def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--device', default=default_device())
-    parser.add_argument('--reps', type=int, default=5)
+    parser.add_argument('--reps', type=int, default=5, help='rounds of training steps')
+    parser.add_argument(
+        '--infer-reps',
+        type=int,
+        default=20,
+        help='rounds of inference (a fraction of a training step each; its run-to-run spread '
+        'on a shared CPU is larger than the text overhead, so it takes more rounds)',
+    )
     parser.add_argument('--config', default=PAPER_CONFIG)
     parser.add_argument('--train-batch', type=int, default=4)
     parser.add_argument('--skip-train', action='store_true')
@@ -248,8 +309,10 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
                 multi_model.test_step(copy.copy(multi['inference']))
 
         calls[MULTI_SENSOR] = infer_multi
-    times = time_interleaved(calls, device, args.reps)
+    times = time_interleaved(calls, device, args.infer_reps)
     rows += task_rows('inference', 1, times)
+    feats, text = captured_fusion_inputs(text_model, lambda: infer(text_model))
+    alone = dict(inference=fusion_alone_seconds(text_model, feats, text, False, device, 20))
     print(
         '.. inference, batch 1: '
         + ', '.join(f'{n} {s * 1e3:.0f} ms' for n, s in medians(times).items()),
@@ -279,11 +342,15 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
             calls[MULTI_SENSOR] = lambda: step(multi_model, multi['train'])
         times = time_interleaved(calls, device, args.reps)
         rows += task_rows('training step', len(train_prompts), times)
+        with cached_text(text_model, train_prompts, encode(text_model, train_prompts)):
+            feats, text = captured_fusion_inputs(text_model, lambda: step(text_model))
+        alone['training step'] = fusion_alone_seconds(text_model, feats, text, True, device, 5)
 
     header = f'{"task":<15}{"B":>3} {"variant":<30}{"ms":>10}{"x text-blind":>14}'
     print(
         f'\nT-RadarNet at the paper grid (320x320 pillars), device {device}, median of '
-        f'{args.reps}; frame of {num_points} points; head deformable conv {cfg.head_dcn}\n'
+        f'{args.infer_reps} inference / {args.reps} training rounds (ratios: median of the '
+        f'per-round ratios); frame of {num_points} points; head deformable conv {cfg.head_dcn}\n'
         f'{header}\n' + '-' * len(header)
     )
     for r in rows:
@@ -309,11 +376,24 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
             + f' (target <= {TARGET_GGF_RATIO[task]}x)'
         )
     ok = all(verdicts.values())
+    # The text fusion timed alone on the inputs it got in those steps: a second estimate of
+    # GGF's share, free of the whole model's run-to-run spread.
+    blind = {r['task']: r['seconds'] for r in rows if r['variant'] == 'text-blind'}
+    fusion_alone = {
+        task: dict(seconds=sec, ratio_estimate=(blind[task] + sec) / blind[task])
+        for task, sec in alone.items()
+    }
+    for task, est in fusion_alone.items():
+        print(
+            f'   text fusion alone, {task}: {est["seconds"] * 1e3:.1f} ms '
+            f'(text-blind + fusion: {est["ratio_estimate"]:.3f}x)'
+        )
 
     result = dict(
         benchmark='model_speed',
         config=args.config,
         reps=args.reps,
+        infer_reps=args.infer_reps,
         head_dcn=cfg.head_dcn,
         machine=machine_info(device),
         versions=stack_versions(),
@@ -329,6 +409,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         target_ggf_only_ratio=TARGET_GGF_RATIO,
         passed=ok,
         passed_per_task=verdicts,
+        fusion_alone=fusion_alone,
         multi_sensor_config=MULTI_SENSOR_CONFIG if multi is not None else None,
     )
     path = write_json(f'model_speed-{device.split(":")[0]}', result, args.out)

@@ -132,7 +132,12 @@ def model_row(result: dict) -> Tuple[str, str]:
         )
     what = (
         f'`{result.get("command", "model_speed.py")}`: T-RadarNet at the paper grid (320×320) vs '
-        f'the same detector without text, median of {result.get("reps", "?")}'
+        f'the same detector without text, median of '
+        + (
+            f'{result["infer_reps"]} inference / {result.get("reps", "?")} training rounds'
+            if 'infer_reps' in result
+            else f'{result.get("reps", "?")}'
+        )
     )
     return what, '; '.join(parts)
 
