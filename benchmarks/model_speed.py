@@ -80,21 +80,30 @@ VARIANTS = ('t-radarnet', 't-radarnet, text cached', 'text-blind')
 MULTI_SENSOR = 'lidar + radar5, text-routed'
 
 
-def build_models(config: str, device: str, head_dcn: str = 'auto'):
-    """The text-conditioned model and its text-blind twin with the same weights."""
+def build_model(config: str, device: str, head_dcn: str = 'auto'):
+    """``(cfg, model)``: a config's model built with seed 0 and initialised, on CPU."""
     from mmdet3d.registry import MODELS
     from mmengine.config import Config
     from mmengine.registry import init_default_scope
 
     import t2r_plugin  # noqa: F401  (registers the plugin)
-    from t2r_plugin.demo import text_blind
 
     cfg = Config.fromfile(str(ROOT / config))
     cfg.head_dcn = apply_head_dcn(cfg.model, head_dcn, device)
     init_default_scope('mmdet3d')
     torch.manual_seed(0)
-    text_model = MODELS.build(copy.deepcopy(cfg.model))
-    text_model.init_weights()
+    model = MODELS.build(copy.deepcopy(cfg.model))
+    model.init_weights()
+    return cfg, model
+
+
+def build_models(config: str, device: str, head_dcn: str = 'auto'):
+    """The text-conditioned model and its text-blind twin with the same weights."""
+    from mmdet3d.registry import MODELS
+
+    from t2r_plugin.demo import text_blind
+
+    cfg, text_model = build_model(config, device, head_dcn)
     blind_model = MODELS.build(text_blind(cfg.model))
     missing, unexpected = blind_model.load_state_dict(text_model.state_dict(), strict=False)
     if missing:
@@ -143,16 +152,7 @@ def variant_calls(text_model, blind_model, prompts: List[str], run) -> Dict[str,
 
 def build_multi_sensor_model(device: str, head_dcn: str = 'auto'):
     """The paper-grid LiDAR + Radar5 text-routed model (`MULTI_SENSOR_CONFIG`)."""
-    from mmdet3d.registry import MODELS
-    from mmengine.config import Config
-    from mmengine.registry import init_default_scope
-
-    cfg = Config.fromfile(str(ROOT / MULTI_SENSOR_CONFIG))
-    cfg.head_dcn = apply_head_dcn(cfg.model, head_dcn, device)
-    init_default_scope('mmdet3d')
-    torch.manual_seed(0)
-    model = MODELS.build(copy.deepcopy(cfg.model))
-    model.init_weights()
+    cfg, model = build_model(MULTI_SENSOR_CONFIG, device, head_dcn)
     return cfg, model.to(device)
 
 
