@@ -60,6 +60,9 @@ from typing import Dict, List, Optional
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import (  # noqa: E402
+    LIDAR,
+    MULTI_SENSOR_INFOS,
+    SENSOR,
     default_device,
     machine_info,
     make_synthetic_set,
@@ -91,6 +94,10 @@ SENSOR_FUSIONS = {
     # every present sensor keeps at least this weight (the plain softmax collapsed onto the LiDAR)
     'text-routed-floor': dict(type='TextRoutedSensorFusion', min_weight=0.2),
 }
+#: The sensor folder of each sensor name of the two-sensor models.
+SENSOR_FOLDERS = dict(radar=SENSOR, lidar=LIDAR)
+#: Info folder (under the data root) of each variant's samples; the others read `SENSOR`'s.
+INFO_DIRS = {'lidar': LIDAR, **{name: MULTI_SENSOR_INFOS for name in SENSOR_FUSIONS}}
 #: Variants that read the LiDAR folder (the data then has it and its infos).
 LIDAR_VARIANTS = ('lidar', *SENSOR_FUSIONS)
 LIDAR_FEATURES = ['x', 'y', 'z', 'reflectance']
@@ -137,6 +144,7 @@ def variant_config(
         seed=seed,
         val_samples=val_samples,
         config=PGF_DEMO_CONFIG if fusion == 'pgf' else DEMO_CONFIG,
+        info_dir=INFO_DIRS.get(name, SENSOR),
     )
     if isinstance(fusion, dict):
         cfg.model.fusion.stage = dict(fusion)
@@ -158,18 +166,9 @@ def variant_config(
     return cfg
 
 
-def _set_infos(cfg, folder: str) -> None:
-    for split, loader in (('train', 'train_dataloader'), ('val', 'val_dataloader')):
-        cfg[loader].dataset.ann_file = f'{folder}/talk2radar_infos_{split}.pkl'
-    cfg.test_dataloader.dataset.ann_file = cfg.val_dataloader.dataset.ann_file
-
-
 def lidar_only(cfg) -> None:
     """The demo T-RadarNet on the LiDAR folder (x, y, z, reflectance), as the project's
     ``..._talk2radar-lidar.py`` config is the Radar5 one on the LiDAR, in place."""
-    from common import LIDAR
-
-    _set_infos(cfg, LIDAR)
     for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
         for t in cfg[loader].dataset.pipeline:
             if t['type'] == 'LoadTalk2RadarPoints':
@@ -188,18 +187,19 @@ def two_sensors(cfg, sensor_fusion: Optional[dict]) -> None:
     shuffle) runs once on both clouds and the boxes (``MultiSensorAugment``); the test
     pipeline accepts a missing sensor, as the shipped configs' does.
     """
-    from common import LIDAR, MULTI_SENSOR_INFOS, SENSOR
-
-    _set_infos(cfg, MULTI_SENSOR_INFOS)
     train = cfg.train_dataloader.dataset.pipeline
     radar_features = list(train[0]['use_features'])
-    sensors = dict(
-        radar=dict(folder=SENSOR, use_features=radar_features),
-        lidar=dict(folder=LIDAR, use_features=list(LIDAR_FEATURES)),
-    )
+    features = dict(radar=radar_features, lidar=list(LIDAR_FEATURES))
+    sensors = {
+        name: dict(folder=folder, use_features=features[name])
+        for name, folder in SENSOR_FOLDERS.items()
+    }
     early = sensor_fusion is None
     load = dict(type='LoadMultiSensorPoints', sensors=sensors, backend_args=None)
-    load.update(early_fusion=True) if early else load.update(points_sensor='radar')
+    if early:
+        load['early_fusion'] = True
+    else:
+        load['points_sensor'] = 'radar'
     pack = train[-1]
     meta_keys = (*pack['meta_keys'], 'sensor_point_counts', 'sensors')
     keys = ['points'] if early else ['points', 'points_lidar']
@@ -247,8 +247,6 @@ DROPPED = ('lidar', 'radar')
 
 def dropped_infos(sensor: str) -> str:
     """The val infos (relative to the data root) without ``sensor``'s points."""
-    from common import MULTI_SENSOR_INFOS
-
     return f'{MULTI_SENSOR_INFOS}/talk2radar_infos_val_no-{sensor}.pkl'
 
 
@@ -257,16 +255,14 @@ def write_dropped_sensor_infos(data_root: str) -> None:
     removed from every sample (what a frame whose file is missing gives the loader)."""
     import pickle
 
-    from common import LIDAR, MULTI_SENSOR_INFOS, SENSOR
     from t2r_plugin.io.outputs import atomic_write
     from t2r_plugin.io.safe_load import load_info_file
 
-    folders = dict(radar=SENSOR, lidar=LIDAR)
     infos = load_info_file(osp.join(data_root, MULTI_SENSOR_INFOS, 'talk2radar_infos_val.pkl'))
     for sensor in DROPPED:
         kept = dict(infos)
         kept['data_list'] = [
-            dict(d, sensors={k: v for k, v in d['sensors'].items() if k != folders[sensor]})
+            dict(d, sensors={k: v for k, v in d['sensors'].items() if k != SENSOR_FOLDERS[sensor]})
             for d in infos['data_list']
         ]
         atomic_write(
@@ -295,8 +291,6 @@ def vod_root(data_root: str) -> str:
 
 def vod_training(cfg, root: str) -> None:
     """Train ``cfg`` on every object of the VoD infos at ``root`` (validation unchanged)."""
-    from common import SENSOR
-
     train = cfg.train_dataloader.dataset
     train.type = 'VoDDataset'
     train.data_root = root
@@ -309,7 +303,6 @@ def vod_training(cfg, root: str) -> None:
 
 def write_vod_layout(data_root: str, frames: int, seed: int) -> None:
     """The scenes of the synthetic set at ``data_root`` without prompts, and their VoD infos."""
-    from common import SENSOR
     from t2r_plugin.testing import write_synthetic_set
 
     write_synthetic_set(vod_root(data_root), frames, seed=seed, sensor=SENSOR, prompts=False)

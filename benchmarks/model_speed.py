@@ -39,7 +39,6 @@ import copy
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Dict, List, Optional
 
@@ -60,7 +59,6 @@ from common import (  # noqa: E402
     make_synthetic_set,
     medians,
     stack_versions,
-    sync,
     time_interleaved,
     write_json,
 )
@@ -215,15 +213,7 @@ def fusion_alone_seconds(model, feats, text, train: bool, device: str, reps: int
         for f in inputs:
             f.grad = None
 
-    call()
-    times = []
-    for _ in range(reps):
-        sync(device)
-        start = time.perf_counter()
-        call()
-        sync(device)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    return medians(time_interleaved({'fusion': call}, device, reps))['fusion']
 
 
 def count_params(model) -> int:

@@ -58,6 +58,7 @@ def demo_config(
     seed: int = 0,
     val_samples: Optional[int] = None,
     config: str = DEMO_CONFIG,
+    info_dir: str = SENSOR,
 ) -> Config:
     """A demo config pointed at ``data_root`` and sized to ``iters`` iterations.
 
@@ -71,6 +72,8 @@ def demo_config(
         val_samples: Validate on the first N prompts only.
         config: The shipped config, relative to `CONFIG_ROOT` (`DEMO_CONFIG`: GGF,
             `PGF_DEMO_CONFIG`: PGF).
+        info_dir: The folder of the info files under ``data_root`` (the sensor's; e.g.
+            ``lidar-radar5`` for a two-sensor conversion).
     """
     loaded = Config.fromfile(str(config_file(config)))
     # Name the config after what it runs (the Runner dumps it under this name).
@@ -80,7 +83,6 @@ def demo_config(
         cfg_text=loaded.text,
         filename=osp.join(osp.dirname(loaded.filename), name),
     )
-    info_dir = f'{SENSOR}/'
     # The one data key, as in the shipped configs: the config saved beside the checkpoint
     # then follows `--cfg-options data_root=NEW` (Talk2RadarRunner gives it to the datasets).
     cfg.data_root = data_root
@@ -90,7 +92,7 @@ def demo_config(
         ('val', 'test_dataloader'),  # the test split has no labels
     ):
         cfg[loader].dataset.pop('data_root', None)
-        cfg[loader].dataset.ann_file = f'{info_dir}talk2radar_infos_{split}.pkl'
+        cfg[loader].dataset.ann_file = f'{info_dir}/talk2radar_infos_{split}.pkl'
     if val_samples:
         cfg.val_dataloader.dataset.indices = val_samples
     for evaluator in ('val_evaluator', 'test_evaluator'):  # the metric reads its dataset's file

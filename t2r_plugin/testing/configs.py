@@ -67,6 +67,13 @@ def backbone_of(model: 'torch.nn.Module') -> 'torch.nn.Module':
     return model.backbone if hasattr(model, 'backbone') else model.pts_backbone
 
 
+def _in_process_loaders(cfg: 'Config', batch_size: int) -> None:
+    """No loader workers (data loaded in the test's process) and the training batch size."""
+    for key in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
+        cfg[key].update(num_workers=0, persistent_workers=False)
+    cfg.train_dataloader.batch_size = batch_size
+
+
 def short_run(
     cfg: 'Config', data_root: str, work_dir: str, iters: int, batch_size: int = 2
 ) -> 'Config':
@@ -87,9 +94,7 @@ def short_run(
         ``cfg``.
     """
     cfg.data_root = data_root
-    for key in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
-        cfg[key].update(num_workers=0, persistent_workers=False)
-    cfg.train_dataloader.batch_size = batch_size
+    _in_process_loaders(cfg, batch_size)
     # IterBasedTrainLoop validates after its last iteration whatever val_interval is; val_begin
     # past the end is what turns that off
     cfg.train_cfg = dict(
@@ -134,9 +139,7 @@ def train_and_validate_briefly(
     cfg.work_dir = str(work_dir)
     cfg.experiment_name = f'{name}_{uuid.uuid4().hex[:8]}'
     cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=iters, val_interval=iters)
-    for key in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
-        cfg[key].update(num_workers=0, persistent_workers=False)
-    cfg.train_dataloader.batch_size = batch_size
+    _in_process_loaders(cfg, batch_size)
     cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
     if cfg.get('visualizer') is not None:
         cfg.visualizer.pop('name', None)  # one visualizer instance name per process

@@ -36,12 +36,7 @@ def bench():
 @pytest.fixture(scope='module')
 def data_root(bench, tmp_path_factory):
     root = str(tmp_path_factory.mktemp('grounding_sensors') / 'data')
-    sys.path.insert(0, str(BENCHMARKS))
-    try:
-        from common import make_synthetic_set
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    make_synthetic_set(root, 12, seed=3, lidar=True)
+    bench.make_synthetic_set(root, 12, seed=3, lidar=True)  # benchmarks/common.py's
     bench.write_dropped_sensor_infos(root)
     return root
 
