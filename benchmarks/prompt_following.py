@@ -53,15 +53,18 @@ from common import (  # noqa: E402
     write_json,
 )
 
-#: variant -> (shipped config, fusion stage override, FrameGroupedSampler instead of the default)
+#: variant -> (shipped config, fusion stage override, FrameGroupedSampler instead of the default,
+#: referent loss on the frames' distractors: True on, False off, None as the config has it)
 VARIANTS = {
-    'ggf': ('ggf', None, False),
-    'pgf': ('pgf', None, False),
-    'pgf-grouped': ('pgf', None, True),
-    'ggf-php': ('php', None, False),
-    'hdp': ('ggf', dict(type='HadamardFusion'), False),
-    'mhca': ('ggf', dict(type='CrossAttentionFusion', num_heads=8), False),
-    'text-blind': ('ggf', 'text-blind', False),
+    'ggf': ('ggf', None, False, None),
+    'ggf-referents': ('ggf', None, False, True),
+    'pgf': ('pgf', None, False, None),
+    'pgf-grouped': ('pgf', None, True, None),
+    'ggf-php': ('php', None, False, None),
+    'ggf-php-no-referents': ('php', None, False, False),
+    'hdp': ('ggf', dict(type='HadamardFusion'), False, None),
+    'mhca': ('ggf', dict(type='CrossAttentionFusion', num_heads=8), False, None),
+    'text-blind': ('ggf', 'text-blind', False, None),
 }
 HEADLINE = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11')
 METRIC_PREFIX = 'Talk2Radar/'
@@ -72,7 +75,7 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
     from t2r_plugin.config_files import DEMO_CONFIG, PGF_DEMO_CONFIG, PHP_DEMO_CONFIG
     from t2r_plugin.demo import demo_config
 
-    base, stage, grouped = VARIANTS[name]
+    base, stage, grouped, referents = VARIANTS[name]
     cfg = demo_config(
         data_root,
         work_dir,
@@ -86,6 +89,9 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         cfg.model.fusion.stage = dict(stage)
     if grouped:
         cfg.train_dataloader.sampler = dict(type='FrameGroupedSampler', shuffle=True)
+    if referents is not None:
+        cfg.train_dataloader.dataset.frame_distractors = referents
+        cfg.model.referent_loss = dict(loss_weight=1.0) if referents else None
     cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
     return cfg
 

@@ -24,5 +24,9 @@ model = dict(
         # coefficients for all (the content and constant terms stay per class)
         shared_coefficients=True,
         loss_weight=1.0,
-    )
+    ),
+    # referents against the objects of the same frame the prompt leaves out (the frame's other
+    # prompts' referents): the focal loss hardly penalises answering them (datasets/distractors.py)
+    referent_loss=dict(loss_weight=1.0),
 )
+train_dataloader = dict(dataset=dict(frame_distractors=True))

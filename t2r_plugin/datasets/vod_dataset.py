@@ -20,6 +20,7 @@ from mmdet3d.registry import DATASETS
 from mmdet3d.structures import Box3DMode, CameraInstance3DBoxes, LiDARInstance3DBoxes
 from mmengine.logging import print_log
 
+from t2r_plugin.datasets.distractors import count_referents
 from t2r_plugin.errors import InvalidInputError
 from t2r_plugin.io.geometry import camera_to_sensor_boxes
 from t2r_plugin.io.safe_load import (
@@ -162,7 +163,11 @@ class VoDDataset(Det3DDataset):
             )
         for key, value in meta.items():  # configured classes take priority
             self._metainfo.setdefault(key, value)
-        return [self.parse_data_info(info) for info in samples]
+        return [self.parse_data_info(info) for info in self.prepare_samples(samples)]
+
+    def prepare_samples(self, samples: List[dict]) -> List[dict]:
+        """Hook of subclasses that look across samples before each is parsed (identity)."""
+        return samples
 
     def _check_dataset(self, dataset: object) -> None:
         """Refuse an info file of another dataset, saying which converter writes ours."""
@@ -211,8 +216,24 @@ class VoDDataset(Det3DDataset):
             ``gt_bboxes`` (K, 4) image boxes (px), ``gt_bboxes_labels`` (K,), and the raw
             ``instances``. Instances whose class is not configured are dropped.
         """
-        classes = list(self.metainfo['classes'])
         instances = info['instances']
+        gt_bboxes_3d, labels, bboxes_2d = self._boxes_of(info, instances)
+        for label in labels:
+            self.num_ins_per_cat[label] += 1
+        return dict(
+            gt_bboxes_3d=gt_bboxes_3d,
+            gt_labels_3d=labels,
+            gt_bboxes=bboxes_2d,
+            gt_bboxes_labels=labels,
+            instances=instances,
+        )
+
+    def _boxes_of(self, info: dict, instances: Sequence[dict]):
+        """3D boxes (``box_type_3d``), ``(K,)`` labels and ``(K, 4)`` image boxes of instances.
+
+        Instances of a class that is not configured are dropped.
+        """
+        classes = list(self.metainfo['classes'])
         names = [inst['name'] for inst in instances]
         labels = np.array([classes.index(n) if n in classes else -1 for n in names], dtype=np.int64)
         keep = labels >= 0
@@ -230,21 +251,13 @@ class VoDDataset(Det3DDataset):
             gt_bboxes_3d = LiDARInstance3DBoxes(sensor.astype(np.float32))
             if self.box_mode_3d != Box3DMode.LIDAR:  # e.g. depth: an axis swap about z
                 gt_bboxes_3d = gt_bboxes_3d.convert_to(self.box_mode_3d)
-        for label in labels[keep]:
-            self.num_ins_per_cat[label] += 1
-        return dict(
-            gt_bboxes_3d=gt_bboxes_3d,
-            gt_labels_3d=labels[keep],
-            gt_bboxes=bboxes_2d[keep],
-            gt_bboxes_labels=labels[keep],
-            instances=instances,
-        )
+        return gt_bboxes_3d, labels[keep], bboxes_2d[keep]
 
     def filter_data(self) -> List[dict]:
         """In training with ``filter_empty_gt``, drop samples without configured objects."""
         if self.test_mode or not self.filter_empty_gt:
             return self.data_list
-        kept = [d for d in self.data_list if len(d['ann_info']['gt_labels_3d']) > 0]
+        kept = [d for d in self.data_list if count_referents(d['ann_info']['gt_labels_3d']) > 0]
         dropped = len(self.data_list) - len(kept)
         if dropped:
             what = self.EMPTY_SAMPLE.format(classes=list(self.metainfo['classes']))

@@ -135,6 +135,15 @@ class TextConditionedMixin:
             of a CenterPoint-style head (e.g. ``PromptHeatmapPrior``); ``in_channels``,
             ``num_classes`` and ``text_channels`` default to the head's input channels, its
             classes over all tasks and the encoder's width.
+        referent_loss: Optional ``dict(loss_weight=w)``: in training, a binary cross-entropy
+            on the (final) heatmap logits of a CenterPoint-style head at the centre cell of
+            every referent (target 1) and every distractor (target 0: an object of the
+            prompt's frame it does not refer to, ``Talk2RadarDataset(frame_distractors=True)``,
+            :mod:`t2r_plugin.datasets.distractors`), in the object's class channel, averaged
+            over the batch's objects and weighted by ``w`` (``loss_referents``). The focal
+            loss hardly penalises a confident answer at a distractor; this loss scores the
+            answer where the prompt's decision is made. Distractors are always taken out of the
+            ground truth before the head's loss, with or without this loss.
         **kwargs: The stock detector's arguments.
     """
 
@@ -146,6 +155,7 @@ class TextConditionedMixin:
         prompt_key: str = 'prompt',
         fuse_at: str = 'backbone_outputs',
         heatmap_prior: Optional[dict] = None,
+        referent_loss: Optional[dict] = None,
         **kwargs,
     ) -> None:
         if fuse_at not in FUSE_AT:
@@ -177,6 +187,10 @@ class TextConditionedMixin:
         self.heatmap_prior = None
         if heatmap_prior is not None:
             self._build_heatmap_prior(dict(heatmap_prior))
+        self.referent_loss_weight = 0.0
+        self._kept_heatmaps = None
+        if referent_loss is not None:
+            self._build_referent_loss(dict(referent_loss))
 
     def _find_backbone_attr(self) -> str:
         """Name of the point-backbone attribute (the first of `BACKBONE_ATTRS` present)."""
@@ -188,21 +202,50 @@ class TextConditionedMixin:
             f'(one of the attributes {BACKBONE_ATTRS}); the detector has none'
         )
 
-    def _build_heatmap_prior(self, cfg: dict) -> None:
-        """Build ``heatmap_prior`` and hook it onto the head's outputs."""
-        name = type(self).__name__
+    def _center_head(self, option: str) -> nn.Module:
+        """The CenterPoint-style head (per-task heatmaps) that ``option`` needs."""
         head = next(
             (getattr(self, a) for a in HEAD_ATTRS if isinstance(getattr(self, a, None), nn.Module)),
             None,
         )
-        task_classes = getattr(head, 'num_classes', None)
-        if head is None or not isinstance(task_classes, (list, tuple)):
+        if head is None or not isinstance(getattr(head, 'num_classes', None), (list, tuple)):
             raise TypeError(
-                f'{name}: heatmap_prior needs a CenterPoint-style head (one of the attributes '
-                f'{HEAD_ATTRS} with per-task heatmaps); this detector has '
+                f'{type(self).__name__}: {option} needs a CenterPoint-style head (one of the '
+                f'attributes {HEAD_ATTRS} with per-task heatmaps); this detector has '
                 f'{type(head).__name__ if head is not None else "no head"}'
             )
-        self._prior_task_classes = [int(n) for n in task_classes]
+        return head
+
+    def _build_referent_loss(self, cfg: dict) -> None:
+        """Check ``referent_loss`` and keep the head's final heatmaps in training."""
+        name = type(self).__name__
+        weight = cfg.pop('loss_weight', 1.0)
+        if cfg:
+            raise ValueError(f'{name}: referent_loss takes only loss_weight, got {sorted(cfg)}')
+        if not isinstance(weight, (int, float)) or weight < 0:
+            raise ValueError(f'{name}: referent_loss.loss_weight must be >= 0, got {weight!r}')
+        head = self._center_head('referent_loss')
+        train_cfg = getattr(head, 'train_cfg', None) or {}
+        missing = [
+            k for k in ('point_cloud_range', 'voxel_size', 'out_size_factor') if k not in train_cfg
+        ]
+        if missing:
+            raise ValueError(f"{name}: referent_loss needs the head's train_cfg {missing}")
+        self.referent_loss_weight = float(weight)
+        self._referent_head = head
+        # registered after the heatmap prior's hook: it sees the heatmaps with the prior added
+        head.register_forward_hook(self._keep_heatmaps)
+
+    def _keep_heatmaps(self, module: nn.Module, args: tuple, output) -> None:
+        """Forward hook of the head: in training, its first level's heatmaps for the loss."""
+        if self.training:
+            self._kept_heatmaps = torch.cat([levels[0]['heatmap'] for levels in output], dim=1)
+
+    def _build_heatmap_prior(self, cfg: dict) -> None:
+        """Build ``heatmap_prior`` and hook it onto the head's outputs."""
+        name = type(self).__name__
+        head = self._center_head('heatmap_prior')
+        self._prior_task_classes = [int(n) for n in head.num_classes]
         cfg.setdefault('in_channels', getattr(head, 'in_channels', None))
         cfg.setdefault('num_classes', sum(self._prior_task_classes))
         cfg.setdefault('text_channels', self.text_encoder.out_channels)
@@ -373,12 +416,62 @@ class TextConditionedMixin:
 
     # ------------------------------------------------------------------ detector API
     def loss(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample], **kwargs):
-        """The stock detector's ``loss`` with the samples' prompts fused into the backbone."""
+        """The stock detector's ``loss`` with the samples' prompts fused into the backbone.
+
+        Distractors in the ground truth (:mod:`t2r_plugin.datasets.distractors`) are taken out
+        before the head's loss and scored by the referent loss, if configured.
+        """
+        from t2r_plugin.datasets.distractors import split_distractors
+
+        distractors = []
+        for sample in batch_data_samples:
+            sample.gt_instances_3d, others = split_distractors(sample.gt_instances_3d)
+            distractors.append(others)
         with self.text_conditioning(batch_data_samples, inputs=batch_inputs_dict):
             losses = super().loss(batch_inputs_dict, batch_data_samples, **kwargs)
         if self.heatmap_prior is not None and self.heatmap_prior.loss_weight > 0:
             losses.update(self._heatmap_prior_loss(batch_data_samples))
+        if self.referent_loss_weight > 0:
+            losses['loss_referents'] = self.referent_loss_weight * self._referent_loss(
+                [s.gt_instances_3d for s in batch_data_samples], distractors
+            )
         return losses
+
+    def _referent_loss(self, referents: list, distractors: list) -> Tensor:
+        """Binary cross-entropy of the kept heatmap logits at the objects' centre cells.
+
+        Args:
+            referents: Per sample the referents (``InstanceData``: ``bboxes_3d``, ``labels_3d``).
+            distractors: Per sample the distractors (class labels).
+
+        Returns:
+            The mean over every object inside the head's grid (0, with a gradient, if none).
+        """
+        heatmaps, self._kept_heatmaps = self._kept_heatmaps, None
+        if heatmaps is None:
+            raise RuntimeError(f'{type(self).__name__}: the head ran no heatmaps to score')
+        cfg = self._referent_head.train_cfg
+        x0, y0 = float(cfg['point_cloud_range'][0]), float(cfg['point_cloud_range'][1])
+        cell_x = float(cfg['voxel_size'][0]) * cfg['out_size_factor']
+        cell_y = float(cfg['voxel_size'][1]) * cfg['out_size_factor']
+        _, channels, height, width = heatmaps.shape
+        logits, targets = [], []
+        for k, groups in enumerate(zip(referents, distractors)):
+            for target, gt in zip((1.0, 0.0), groups):
+                if len(gt) == 0:
+                    continue
+                centre = gt.bboxes_3d.gravity_center.to(heatmaps.device)
+                # the cell the head's targets put the object's peak in (CenterHead.get_targets)
+                col = ((centre[:, 0] - x0) / cell_x).floor().long()
+                row = ((centre[:, 1] - y0) / cell_y).floor().long()
+                label = gt.labels_3d.to(heatmaps.device).long()
+                inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
+                inside &= (label >= 0) & (label < channels)
+                logits.append(heatmaps[k, label[inside], row[inside], col[inside]])
+                targets.append(torch.full_like(logits[-1], target))
+        if not logits:
+            return heatmaps.sum() * 0.0
+        return nn.functional.binary_cross_entropy_with_logits(torch.cat(logits), torch.cat(targets))
 
     def _heatmap_prior_loss(self, batch_data_samples: List[Det3DDataSample]) -> dict:
         """The prior's own heatmap loss: its bias alone, against the referents' heatmaps.
@@ -514,6 +607,7 @@ def build_text_conditioned_detector(
     prompt_key: str = 'prompt',
     fuse_at: str = 'backbone_outputs',
     heatmap_prior: Optional[dict] = None,
+    referent_loss: Optional[dict] = None,
     **detector_cfg,
 ) -> nn.Module:
     """Build a text-conditioned version of a registered mmdet3d detector.
@@ -526,6 +620,8 @@ def build_text_conditioned_detector(
         fuse_at: ``'backbone_outputs'`` or ``'backbone_input'`` (see `TextConditionedMixin`).
         heatmap_prior: Optional prompt prior on the head's heatmaps (see
             `TextConditionedMixin`).
+        referent_loss: Optional ``dict(loss_weight=w)``: referents against distractors on
+            the heatmaps (see `TextConditionedMixin`).
         **detector_cfg: Everything the stock detector takes (its config minus ``type``).
 
     Returns:
@@ -544,5 +640,6 @@ def build_text_conditioned_detector(
         prompt_key=prompt_key,
         fuse_at=fuse_at,
         heatmap_prior=heatmap_prior,
+        referent_loss=referent_loss,
         **detector_cfg,
     )

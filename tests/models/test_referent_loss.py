@@ -1,0 +1,202 @@
+"""The referent loss of ``TextConditioned3DDetector`` (``referent_loss=``): distractors leave
+the head's ground truth, and the loss scores the final heatmap logits at the very cells the
+head's own targets put the referents' and the distractors' peaks in."""
+
+import pytest
+import torch
+from mmdet3d.registry import MODELS
+from mmdet3d.structures import LiDARInstance3DBoxes
+from mmengine.structures import InstanceData
+
+import t2r_plugin  # noqa: F401  (registration)
+from t2r_plugin.datasets.distractors import distractor_label, split_distractors
+from t2r_plugin.testing import (
+    crop_point_cloud_range,
+    load_config,
+    model_point_features,
+    synthetic_frame,
+)
+from tests import REPO
+from tests.models._text_detectors import TEXT_CONFIGS
+
+_BUILT = {}
+
+
+def detector(**options):
+    """The cropped text-conditioned CenterPoint-pillar config with the referent loss."""
+    key = tuple(sorted(options.items()))
+    if key not in _BUILT:
+        cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
+        pcr = crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
+        cfg.model.referent_loss = dict(loss_weight=1.0)
+        cfg.model.update(options)
+        torch.manual_seed(0)
+        model = MODELS.build(cfg.model)
+        model.init_weights()
+        _BUILT[key] = (model, cfg, pcr)
+    return _BUILT[key]
+
+
+def _with_distractors(sample, boxes, classes):
+    """The sample with further objects of ``classes`` appended as distractors."""
+    out = sample.clone()
+    gt = out.gt_instances_3d
+    extra = LiDARInstance3DBoxes(torch.tensor(boxes, dtype=torch.float32), box_dim=7)
+    merged = InstanceData()
+    merged.bboxes_3d = LiDARInstance3DBoxes.cat([gt.bboxes_3d, extra])
+    merged.labels_3d = torch.cat([gt.labels_3d, distractor_label(torch.tensor(classes))])
+    out.gt_instances_3d = merged
+    return out
+
+
+def _frames(cfg, pcr, prompts):
+    # one referent car in the centre of the crop; distractors: a car on the left, a pedestrian
+    # on the right
+    items = []
+    for i, prompt in enumerate(prompts):
+        points, sample = synthetic_frame(
+            pcr, model_point_features(cfg.model), prompt=prompt, seed=i, label=2, box_dim=7
+        )
+        boxes = [[4.0, 3.5, -1.6, 4.0, 1.8, 1.6, 0.0], [9.0, -4.0, -1.6, 0.8, 0.6, 1.7, 0.0]]
+        items.append((points, _with_distractors(sample, boxes, [2, 0])))
+    return items
+
+
+def _batch(items):
+    return dict(inputs=dict(points=[p for p, _ in items]), data_samples=[s for _, s in items])
+
+
+def test_split_distractors_restores_their_classes():
+    gt = InstanceData()
+    gt.labels_3d = torch.tensor([2, distractor_label(0), 1, distractor_label(2)])
+    gt.scores = torch.arange(4.0)
+    referents, distractors = split_distractors(gt)
+    assert referents.labels_3d.tolist() == [2, 1] and referents.scores.tolist() == [0.0, 2.0]
+    assert distractors.labels_3d.tolist() == [0, 2] and distractors.scores.tolist() == [1.0, 3.0]
+    plain = InstanceData(labels_3d=torch.tensor([0, 1]))
+    same, none = split_distractors(plain)
+    assert same is plain and len(none) == 0
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_distractors_leave_the_heads_ground_truth():
+    model, cfg, pcr = detector()
+    model.train()
+    items = _frames(cfg, pcr, ['the car ahead', 'the cars in front of us'])
+    plain = [(p, s.clone()) for p, s in items]
+    for _, s in plain:
+        s.gt_instances_3d = split_distractors(s.gt_instances_3d)[0]
+    torch.manual_seed(0)
+    data = model.data_preprocessor(_batch(items), True)
+    with_distractors = model.loss(data['inputs'], data['data_samples'])
+    torch.manual_seed(0)
+    data = model.data_preprocessor(_batch(plain), True)
+    without = model.loss(data['inputs'], data['data_samples'])
+    head_keys = [k for k in without if k.startswith('task')]
+    assert head_keys
+    for key in head_keys:  # the head saw the referents only, both times
+        assert torch.equal(with_distractors[key], without[key]), key
+    # the referent loss sees the distractors: only the first batch has any
+    assert float(with_distractors['loss_referents']) != float(without['loss_referents'])
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_the_loss_scores_the_cells_of_the_heads_own_targets():
+    model, cfg, pcr = detector()
+    model.train()
+    head = model.pts_bbox_head
+    items = _frames(cfg, pcr, ['the car ahead'])
+    data = model.data_preprocessor(_batch(items), True)
+    seen = []
+    hook = head.register_forward_hook(
+        lambda m, a, out: seen.append(torch.cat([t[0]['heatmap'] for t in out], dim=1))
+    )
+    try:
+        gt = data['data_samples'][0].gt_instances_3d
+        losses = model.loss(data['inputs'], data['data_samples'])
+    finally:
+        hook.remove()
+    heatmap = seen[0][0]  # (3, H, W) logits
+    referents, distractors = split_distractors(gt)
+    assert len(referents) == 1 and len(distractors) == 2
+
+    def peaks(instances):
+        # the head's own targets: the cell where an object's Gaussian is 1, in its class channel
+        target = torch.cat(head.get_targets([head._with_zero_velocity(instances)])[0], 1)[0]
+        return [tuple(c.tolist()) for c in (target == 1).nonzero()]
+
+    cells = [(1.0, c) for c in peaks(referents)] + [(0.0, c) for c in peaks(distractors)]
+    assert len(cells) == 3
+    logits = torch.stack([heatmap[c] for _, c in cells])
+    want = torch.nn.functional.binary_cross_entropy_with_logits(
+        logits, torch.tensor([t for t, _ in cells])
+    )
+    assert torch.allclose(losses['loss_referents'], want, atol=1e-6)
+    losses['loss_referents'].backward()
+    grads = [p.grad for p in model.pts_bbox_head.parameters() if p.grad is not None]
+    assert grads and any(g.abs().sum() > 0 for g in grads)
+    model.zero_grad(set_to_none=True)
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_the_loss_lowers_the_distractors_scores_and_raises_the_referents():
+    model, cfg, pcr = detector()
+    model.train()
+    head = model.pts_bbox_head
+    items = _frames(cfg, pcr, ['the car ahead'])
+    data = model.data_preprocessor(_batch(items), True)
+    gt = data['data_samples'][0].gt_instances_3d.clone()
+    state = {k: v.clone() for k, v in model.state_dict().items()}
+    # the heatmap branches alone: the features under them stay, so what moves is the logit
+    # at the scored cells (the backbone's batch norm would move every cell at batch 1)
+    heatmap_params = [p for t in head.task_heads for p in t.heatmap.parameters()]
+    optim = torch.optim.SGD(heatmap_params, lr=0.05)
+    seen = []
+    hook = head.register_forward_hook(
+        lambda m, a, out: seen.append(torch.cat([t[0]['heatmap'] for t in out], dim=1).detach())
+    )
+    try:
+        for _ in range(4):
+            for sample in data['data_samples']:
+                sample.gt_instances_3d = gt.clone()
+            loss = model.loss(data['inputs'], data['data_samples'])['loss_referents']
+            optim.zero_grad()
+            loss.backward()
+            optim.step()
+    finally:
+        hook.remove()
+        model.load_state_dict(state)
+    referents, distractors = split_distractors(gt)
+
+    def score(heatmap, instances):
+        target = torch.cat(head.get_targets([head._with_zero_velocity(instances)])[0], 1)[0]
+        return heatmap[0][target == 1]
+
+    first, last = seen[0], seen[-1]
+    assert (score(last, distractors) < score(first, distractors)).all()
+    assert (score(last, referents) > score(first, referents)).all()
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+@pytest.mark.parametrize(
+    'option, error, match',
+    [
+        (dict(loss_weight=-1.0), ValueError, 'loss_weight must be >= 0'),
+        (dict(loss_weight=1.0, margin=2), ValueError, 'takes only loss_weight'),
+    ],
+)
+def test_bad_options_are_clear_errors(option, error, match):
+    cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
+    crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
+    cfg.model.referent_loss = option
+    with pytest.raises(error, match=match):
+        MODELS.build(cfg.model)
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_a_head_without_heatmaps_is_a_clear_error():
+    cfg = load_config(REPO / TEXT_CONFIGS['pointpillars'])
+    crop_point_cloud_range(cfg.model, (0.0, -5.12, 10.24, 5.12), fast_test=True)
+    cfg.model.referent_loss = dict(loss_weight=1.0)
+    with pytest.raises(TypeError, match='referent_loss needs a CenterPoint-style head'):
+        MODELS.build(cfg.model)
