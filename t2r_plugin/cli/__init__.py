@@ -45,7 +45,9 @@ def main(argv: Optional[List[str]] = None) -> int:
         ``OSError`` (missing, unreadable or unwritable paths), as one line on stderr naming the
         problem and the path. ``T2R_DEBUG=1`` keeps the traceback. Stopped by SIGINT
         (Ctrl-C), SIGTERM or SIGHUP: one ``interrupted`` line and 128 + the signal number
-        (130, 143, 129), after the temporary files are removed.
+        (130, 143, 129), after the temporary files are removed. Run as the process's command
+        (``argv`` None), it then ignores further stop signals until it exits, so that a second
+        one arriving while it shuts down cannot end it with another status.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -56,9 +58,16 @@ def main(argv: Optional[List[str]] = None) -> int:
     from t2r_plugin.io.outputs import describe_os_error
 
     restore = _stop_signals_raise()
+    interrupted = False
     try:
         return args.func(args)
     except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM / SIGHUP (errors.Interrupted)
+        interrupted = argv is None
+        if interrupted:
+            # A fresh-clone `make test` saw `t2r synth` print this line and then die by SIGINT
+            # (status -2) after one signal: a further interrupt during shutdown must not
+            # change the status (a test process calling main(argv) keeps its handlers).
+            _ignore_stop_signals()
         # the atomic writers removed their temporary files while this unwound
         signum = getattr(err, 'signum', signal.SIGINT)
         name = getattr(err, 'signame', 'SIGINT')
@@ -73,7 +82,20 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f't2r {args.command}: error: {_one_line(text)}', file=sys.stderr)
         return 2
     finally:
-        restore()
+        if not interrupted:
+            restore()
+
+
+def _ignore_stop_signals() -> None:
+    """Ignore SIGINT, SIGTERM and SIGHUP from now on (where handlers can be set)."""
+    for name in ('SIGINT', 'SIGTERM', 'SIGHUP'):
+        signum = getattr(signal, name, None)
+        if signum is None:
+            continue
+        try:
+            signal.signal(signum, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            pass
 
 
 def _stop_signals_raise() -> Callable[[], None]:
