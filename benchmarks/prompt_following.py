@@ -19,8 +19,12 @@ one frame with 8 prompts (``predict_prompts``), every variant timed in turns, me
 
 Variants: ``ggf`` (the demo-size T-RadarNet, the paper's GGF), ``pgf`` (the same detector with
 ``PlaceGatedFusion``: the shipped ``configs/demo/*_pgf_*`` config), ``pgf-grouped`` (PGF trained
-with ``FrameGroupedSampler``: the prompts of a frame one after another), ``hdp`` / ``mhca`` (GGF
-replaced by HDP / MHCA), ``text-blind``.
+with ``FrameGroupedSampler``: the prompts of a frame one after another), ``ggf-php`` (GGF plus
+the Prompt Heatmap Prior and the referent loss on frame distractors: the shipped
+``configs/demo/*_ggf-php_*``), ``ggf-php-no-referents`` (the same without the referent loss and
+the distractors), ``ggf-php-additive`` (the prior's additive bias with its own heatmap loss, as
+before ``suppress``), ``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca``
+(GGF replaced by HDP / MHCA), ``text-blind``.
 
     python benchmarks/prompt_following.py                               # demo size: 600 frames,
                                                                         # 400 iterations
@@ -53,18 +57,27 @@ from common import (  # noqa: E402
     write_json,
 )
 
-#: variant -> (shipped config, fusion stage override, FrameGroupedSampler instead of the default,
-#: referent loss on the frames' distractors: True on, False off, None as the config has it)
+#: variant -> its shipped demo config (``config``: ggf, pgf or php) and what changes: the text
+#: fusion stage, ``FrameGroupedSampler`` batches (``grouped``), the referent loss on frame
+#: distractors (``referents``: True on, False off, absent as the config has it),
+#: PromptHeatmapPrior options (``prior``) and the prior's learning-rate multiplier
+#: (``prior_lr_mult``)
 VARIANTS = {
-    'ggf': ('ggf', None, False, None),
-    'ggf-referents': ('ggf', None, False, True),
-    'pgf': ('pgf', None, False, None),
-    'pgf-grouped': ('pgf', None, True, None),
-    'ggf-php': ('php', None, False, None),
-    'ggf-php-no-referents': ('php', None, False, False),
-    'hdp': ('ggf', dict(type='HadamardFusion'), False, None),
-    'mhca': ('ggf', dict(type='CrossAttentionFusion', num_heads=8), False, None),
-    'text-blind': ('ggf', 'text-blind', False, None),
+    'ggf': dict(config='ggf'),
+    'ggf-referents': dict(config='ggf', referents=True),
+    'pgf': dict(config='pgf'),
+    'pgf-grouped': dict(config='pgf', grouped=True),
+    'ggf-php': dict(config='php'),
+    'ggf-php-no-referents': dict(config='php', referents=False),
+    'ggf-php-additive': dict(config='php', prior=dict(suppress=None, loss_weight=1.0)),
+    'ggf-php-below-best': dict(config='php', prior=dict(suppress='below-best')),
+    'ggf-php-additive-no-own-loss': dict(config='php', prior=dict(suppress=None, loss_weight=0.0)),
+    'ggf-php-additive-no-own-loss-lr1': dict(
+        config='php', prior=dict(suppress=None, loss_weight=0.0), prior_lr_mult=1.0
+    ),
+    'hdp': dict(config='ggf', stage=dict(type='HadamardFusion')),
+    'mhca': dict(config='ggf', stage=dict(type='CrossAttentionFusion', num_heads=8)),
+    'text-blind': dict(config='ggf', stage='text-blind'),
 }
 HEADLINE = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11')
 METRIC_PREFIX = 'Talk2Radar/'
@@ -75,7 +88,8 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
     from t2r_plugin.config_files import DEMO_CONFIG, PGF_DEMO_CONFIG, PHP_DEMO_CONFIG
     from t2r_plugin.demo import demo_config
 
-    base, stage, grouped, referents = VARIANTS[name]
+    spec = VARIANTS[name]
+    stage = spec.get('stage')
     cfg = demo_config(
         data_root,
         work_dir,
@@ -83,15 +97,20 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         with_text=stage != 'text-blind',
         seed=seed,
         val_samples=val_samples,
-        config={'ggf': DEMO_CONFIG, 'pgf': PGF_DEMO_CONFIG, 'php': PHP_DEMO_CONFIG}[base],
+        config={'ggf': DEMO_CONFIG, 'pgf': PGF_DEMO_CONFIG, 'php': PHP_DEMO_CONFIG}[spec['config']],
     )
     if isinstance(stage, dict):
         cfg.model.fusion.stage = dict(stage)
-    if grouped:
+    if spec.get('grouped'):
         cfg.train_dataloader.sampler = dict(type='FrameGroupedSampler', shuffle=True)
-    if referents is not None:
-        cfg.train_dataloader.dataset.frame_distractors = referents
-        cfg.model.referent_loss = dict(loss_weight=1.0) if referents else None
+    if 'prior' in spec:
+        cfg.model.heatmap_prior.update(spec['prior'])
+    if 'prior_lr_mult' in spec:
+        keys = cfg.optim_wrapper.setdefault('paramwise_cfg', {}).setdefault('custom_keys', {})
+        keys['heatmap_prior'] = dict(lr_mult=spec['prior_lr_mult'])
+    if 'referents' in spec:
+        cfg.train_dataloader.dataset.frame_distractors = spec['referents']
+        cfg.model.referent_loss = dict(loss_weight=1.0) if spec['referents'] else None
     cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
     return cfg
 

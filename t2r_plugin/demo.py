@@ -45,7 +45,7 @@ def text_blind(model_cfg: ConfigDict) -> ConfigDict:
     if cfg.get('type') != 'TextConditioned3DDetector':
         return cfg
     cfg['type'] = cfg.pop('detector_type')
-    for key in ('text_encoder', 'fusion', 'prompt_key', 'heatmap_prior'):
+    for key in ('text_encoder', 'fusion', 'prompt_key', 'heatmap_prior', 'referent_loss'):
         cfg.pop(key, None)
     return cfg
 
@@ -120,6 +120,8 @@ def demo_config(
     cfg.work_dir = work_dir
     if not with_text:
         cfg.model = text_blind(cfg.model)
+        # a stock head would read the distractors' negative labels
+        cfg.train_dataloader.dataset.pop('frame_distractors', None)
     return cfg
 
 

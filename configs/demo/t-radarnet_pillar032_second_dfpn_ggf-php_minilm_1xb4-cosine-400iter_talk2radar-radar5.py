@@ -19,14 +19,23 @@ model = dict(
         word_buckets=4096,
         quantity_buckets=1024,
         # radar columns x, y, z, RCS, v_r, v_r_compensated, time (scans)
-        motion_map=dict(velocity_column=5, time_column=6, scan_period=0.077, kernel=3),
+        # velocities in m/s (a walker's 1.4 m/s is 1.4, not 0.28): the motion coefficients need
+        # not grow past what 400 Adam steps reach
+        motion_map=dict(
+            velocity_column=5, time_column=6, scan_period=0.077, kernel=3, velocity_scale=1.0
+        ),
         # "on the left" means the same for every class: one set of place / motion / quantity
         # coefficients for all (the content and constant terms stay per class)
         shared_coefficients=True,
-        loss_weight=1.0,
+        # lower the answer where the prompt does not hold, never raise the background: the
+        # additive bias made the demo's losses spike (benchmarks/README.md, prompt following)
+        suppress='below-zero',
+        loss_weight=0.0,
     ),
     # referents against the objects of the same frame the prompt leaves out (the frame's other
     # prompts' referents): the focal loss hardly penalises answering them (datasets/distractors.py)
     referent_loss=dict(loss_weight=1.0),
 )
 train_dataloader = dict(dataset=dict(frame_distractors=True))
+# the prior's word rows learn only from the prompts holding their word: 5x the detector's rate
+optim_wrapper = dict(paramwise_cfg=dict(custom_keys={'heatmap_prior': dict(lr_mult=5.0)}))

@@ -16,22 +16,30 @@ from t2r_plugin.models.text_fusion import PromptHeatmapPrior
 from t2r_plugin.testing import short_run, single_thread, write_synthetic_set
 
 
-def test_the_config_is_the_ggf_demo_plus_the_heatmap_prior():
+def test_the_config_is_the_ggf_demo_plus_the_heatmap_prior_and_the_referent_loss():
     cfg = Config.fromfile(str(config_file(PHP_DEMO_CONFIG)))
     prior = cfg.model.heatmap_prior
     assert prior.type == 'PromptHeatmapPrior'
     assert prior.point_cloud_range == cfg.point_cloud_range
+    assert prior.suppress == 'below-zero' and prior.loss_weight == 0
+    assert cfg.model.referent_loss == dict(loss_weight=1.0)
+    assert cfg.train_dataloader.dataset.frame_distractors is True
+    assert cfg.optim_wrapper.paramwise_cfg.custom_keys == {'heatmap_prior': dict(lr_mult=5.0)}
     ggf = Config.fromfile(str(config_file(DEMO_CONFIG)))
-    del cfg.model['heatmap_prior']
+    del cfg.model['heatmap_prior'], cfg.model['referent_loss']
+    del cfg.train_dataloader.dataset['frame_distractors'], cfg.optim_wrapper['paramwise_cfg']
     assert cfg.model == ggf.model and cfg.train_dataloader == ggf.train_dataloader
+    assert cfg.optim_wrapper == ggf.optim_wrapper
     assert FUSION_CONFIGS['ggf-php'] == PHP_DEMO_CONFIG
 
 
-def test_the_text_blind_twin_has_no_prior():
+def test_the_text_blind_twin_has_no_prior_no_referent_loss_and_no_distractors(tmp_path):
     cfg = Config.fromfile(str(config_file(PHP_DEMO_CONFIG)))
     blind = text_blind(cfg.model)
     assert blind.type == 'CenterPoint'
-    assert not {'heatmap_prior', 'text_encoder', 'fusion'} & set(blind)
+    assert not {'heatmap_prior', 'referent_loss', 'text_encoder', 'fusion'} & set(blind)
+    demo = demo_config(str(tmp_path), str(tmp_path / 'w'), 2, False, config=PHP_DEMO_CONFIG)
+    assert 'frame_distractors' not in demo.train_dataloader.dataset
 
 
 @pytest.mark.slow

@@ -119,6 +119,10 @@ def test_word_table_reads_the_prompts_words():
         (dict(quantity_buckets=-1), 'quantity_buckets'),
         (dict(max_quantities=0), 'max_quantities'),
         (dict(motion_map=dict(kernel=2)), 'kernel'),
+        (dict(suppress='below-zero'), 'set loss_weight=0'),
+        (dict(suppress='below'), 'suppress must be one of'),
+        (dict(keep_slope=0.0), 'keep_slope'),
+        (dict(candidate_score=1.0), 'candidate_score'),
     ],
 )
 def test_bad_arguments_are_clear_errors(kw, match):
@@ -126,6 +130,83 @@ def test_bad_arguments_are_clear_errors(kw, match):
     args.update(kw)
     with pytest.raises(ValueError, match=match):
         PromptHeatmapPrior(**args)
+
+
+def test_a_prior_suppressing_below_its_best_only_lowers_the_heatmap():
+    additive = build(word_buckets=64)
+    suppress = build(word_buckets=64, suppress='below-best', loss_weight=0.0)
+    with torch.no_grad():
+        for layer in (additive.w_place, additive.w_content, additive.w_bias):
+            nn.init.normal_(layer.weight, std=0.5)
+            nn.init.normal_(layer.bias, std=0.5)
+        nn.init.normal_(additive.word_coefficients.weight, std=0.5)
+    suppress.load_state_dict(additive.state_dict())
+    additive.eval(), suppress.eval()
+    x, text = torch.randn(2, 8, 10, 12), random_text_features(2)
+    prompts = ['the car on the left', 'the pedestrians on the right']
+    bias = additive(x, text, prompts)
+    out = suppress(x, text, prompts)
+    assert bias.max() > 0.5  # the additive bias raises some cells
+    assert (out <= 0).all()  # the suppressing one never does
+    for i in range(2):  # the same map, shifted so that its most likely cell and class get 0
+        assert torch.allclose(out[i], bias[i] - bias[i].max(), atol=1e-6)
+        assert out[i].max() == 0
+    # linear below its maximum: a cell's gradient does not fade as the cell is suppressed
+    x.requires_grad_(False)
+    g = torch.zeros_like(out)
+    g[0, 1, 3, 4] = 1.0
+    suppress.zero_grad()
+    suppress(x, text, prompts).backward(g)
+    assert suppress.w_place.weight.grad.abs().sum() > 0
+
+
+def test_a_suppressing_prior_is_relative_to_the_heads_best_candidate():
+    prior = build(suppress='below-best', loss_weight=0.0, candidate_score=0.2)
+    with torch.no_grad():
+        nn.init.normal_(prior.w_place.weight, std=0.5)
+        nn.init.normal_(prior.w_place.bias, std=0.5)
+    prior.eval()
+    x, text = torch.randn(1, 8, 10, 12), random_text_features(1)
+    raw = build(suppress='below-best', loss_weight=0.0)
+    raw.load_state_dict(prior.state_dict())
+    bias = raw(x, text)  # the bias less its global maximum (a shift: cancels below)
+    heatmap = torch.full((1, 3, 10, 12), -5.0)
+    heatmap[0, 1, 4, 5] = 0.0  # one candidate: probability 0.5 >= 0.2
+    heatmap[0, 2, 7, 7] = -1.5  # probability 0.18: not a candidate
+    out = prior(x, text, heatmap=heatmap)
+    assert (out <= 0).all()
+    assert out[0, 1, 4, 5] == 0  # the best candidate keeps the head's score
+    # every other cell is lowered by its bias below the candidate's (0 where it is higher)
+    want = (bias - bias[0, 1, 4, 5]).clamp(max=0)
+    assert torch.allclose(out, want, atol=1e-5)
+    # no candidate at all: relative to the largest bias, as without a heatmap
+    none = prior(x, text, heatmap=torch.full((1, 3, 10, 12), -5.0))
+    assert torch.allclose(none, prior(x, text), atol=1e-6)
+    with pytest.raises(ValueError, match='heatmap'):
+        prior(x, text, heatmap=torch.zeros(1, 2, 10, 12))
+
+
+def test_a_prior_suppressing_below_zero_keeps_every_fitting_object():
+    additive = build(word_buckets=64)
+    with torch.no_grad():
+        nn.init.normal_(additive.w_place.weight, std=0.5)
+        nn.init.normal_(additive.w_place.bias, std=0.5)
+    suppress = build(word_buckets=64, suppress='below-zero', loss_weight=0.0, keep_slope=0.1)
+    suppress.load_state_dict(additive.state_dict())
+    additive.eval(), suppress.eval()
+    x, text = torch.randn(2, 8, 10, 12), random_text_features(2)
+    prompts = ['the car on the left', 'the cars']
+    bias, out = additive(x, text, prompts), suppress(x, text, prompts)
+    assert (bias > 0).any() and (bias < 0).any()
+    # lowered by the whole bias where it is negative, raised by a tenth of it elsewhere
+    assert torch.equal(out[bias < 0], bias[bias < 0])
+    assert torch.allclose(out[bias > 0], 0.1 * bias[bias > 0])
+    # a cell the prompt fits still passes a gradient (a distractor there can be lowered)
+    g = torch.zeros_like(out)
+    g[bias > 0] = 1.0
+    suppress.zero_grad()
+    suppress(x, text, prompts).backward(g)
+    assert suppress.w_place.weight.grad.abs().sum() > 0
 
 
 def test_wrong_shapes_are_clear_errors():

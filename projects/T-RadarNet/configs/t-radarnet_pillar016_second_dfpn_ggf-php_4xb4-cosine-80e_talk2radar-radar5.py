@@ -2,9 +2,11 @@
 # paper's: issue 26): a prompt-predicted bias on the CenterPoint heatmap logits, linear in every
 # BEV cell's position (x, y, range, azimuth, soft steps), in a projection of its features, in soft
 # steps at the lengths and speeds the prompt names and in the radar's per-cell Doppler and trail
-# velocity, so left/right, depth and motion words raise the heatmap where they hold and lower it
-# elsewhere (t2r_plugin/models/text_fusion/heatmap_prior.py). Measured at demo size in
-# benchmarks/prompt_following.py (configs/demo/*_ggf-php_*); not trained at this size here.
+# velocity, so left/right, depth and motion words lower the heatmap where they do not hold
+# (t2r_plugin/models/text_fusion/heatmap_prior.py), trained with the referent loss against the
+# objects of the frame the prompt leaves out (t2r_plugin/datasets/distractors.py). Measured at
+# demo size in benchmarks/prompt_following.py (configs/demo/*_ggf-php_*); not trained at this
+# size here.
 _base_ = ['./t-radarnet_pillar016_second_dfpn_ggf_4xb4-cosine-80e_talk2radar-radar5.py']
 
 model = dict(
@@ -18,10 +20,23 @@ model = dict(
         word_buckets=4096,
         quantity_buckets=1024,
         # radar columns x, y, z, RCS, v_r, v_r_compensated, time (scans; VoD's radar ~13 Hz)
-        motion_map=dict(velocity_column=5, time_column=6, scan_period=0.077, kernel=3),
+        motion_map=dict(
+            velocity_column=5, time_column=6, scan_period=0.077, kernel=3, velocity_scale=1.0
+        ),
         # "on the left" means the same for every class: one set of place / motion / quantity
         # coefficients for all (the content and constant terms stay per class)
         shared_coefficients=True,
-        loss_weight=1.0,
-    )
+        # lower the answer where the prompt does not hold, relative to the head's best
+        # candidate; never raise the background
+        suppress='below-zero',
+        loss_weight=0.0,
+    ),
+    referent_loss=dict(loss_weight=1.0),
 )
+# The distractors: the referents of the frame's other prompts. The release has one prompt per
+# frame, so add every object of each frame from VoD's own labels:
+# `--cfg-options train_dataloader.dataset.frame_distractors=radar_5frames/vod_infos_train.pkl`
+# (`t2r create-data --no-prompts` on the VoD release).
+train_dataloader = dict(dataset=dict(frame_distractors=True))
+# the prior's word rows learn only from the prompts holding their word: 5x the detector's rate
+optim_wrapper = dict(paramwise_cfg=dict(custom_keys={'heatmap_prior': dict(lr_mult=5.0)}))

@@ -283,8 +283,14 @@ class TextConditionedMixin:
         if prior.motion_map is not None:
             points = ctx.points_per_prompt(prior.motion_points_key)
         biases = [
-            prior(f, ctx.text, ctx.prompts, points).split(self._prior_task_classes, dim=1)
-            for f in feats
+            prior(
+                f,
+                ctx.text,
+                ctx.prompts,
+                points,
+                torch.cat([levels[lvl]['heatmap'] for levels in output], dim=1),
+            ).split(self._prior_task_classes, dim=1)
+            for lvl, f in enumerate(feats)
         ]
         if self.training:  # for the prior's own loss (`_heatmap_prior_loss`)
             self._prior_biases = biases

@@ -11,7 +11,9 @@ per-cell features, with coefficients read from the prompt::
                [+ M_c(p) · μ(radar)]                                   (motion_map)
                [+ Σ_q Q_c(p + E_q[ctx_q]) · χ(n_q)]                    (quantity_buckets)
                  (each over the square root of its number of features)
-    heatmap[c] = heatmap[c] + bias[c]
+    heatmap[c] = heatmap[c] + bias[c]          (suppress='below-zero': + min(bias, keep_slope bias);
+                                                'below-best': + min(bias - m, 0), m the largest
+                                                bias of the head's own candidate detections)
 
 * ``φ`` (fixed, :func:`~t2r_plugin.models.layers.bev_position.bev_position_encoding`): x, y,
   range, azimuth and soft steps along x and y, whose differences make side and depth bands;
@@ -59,7 +61,10 @@ from ..layers.radar_motion import NUM_MOTION_CHANNELS, radar_motion_map
 from ..text_encoders import TextFeatures
 from .quantities import prompt_quantities
 
-__all__ = ['PromptHeatmapPrior', 'hashed_word_ids']
+__all__ = ['PromptHeatmapPrior', 'SUPPRESS_MODES', 'hashed_word_ids']
+
+#: ``suppress`` options of :class:`PromptHeatmapPrior` (None: the additive bias).
+SUPPRESS_MODES = (None, 'below-zero', 'below-best')
 
 _WORD = re.compile(r'[a-z]+|\d+(?:\.\d+)?')
 
@@ -123,6 +128,24 @@ class PromptHeatmapPrior(BaseModule):
             summed heatmap.
         init_logit (float): The logit its own loss adds to the bias (CenterPoint's heatmap
             init, -2.19: probability 0.1 where the bias is zero).
+        suppress (str, optional): Make the prior lower the answer where the prompt's place,
+            motion or quantities do not hold and never raise the background much above what
+            the head gives it (an additive bias linear in the position raises every empty cell
+            on the asked side; trained with it, the demo-size losses spiked to 30-170 with
+            gradient norms in the thousands). ``'below-zero'``: return ``bias`` where it is
+            negative and ``keep_slope * bias`` where it is positive: every object the prompt
+            fits keeps about the head's score, however many there are. ``'below-best'``: return
+            ``min(bias - m, 0)``, ``m`` the largest bias of the prompt's candidate detections
+            (the class channels and cells where the head's heatmap before the prior scores at
+            least ``candidate_score``; the largest bias of all where there is none or without
+            the heatmap): relative to the best candidate, so further referents are lowered by
+            how much less they fit. Neither saturates as a sigmoid gate does (a gate of
+            ``log σ(bias + 2)`` learned the class, its "keep" side saturated, and no place at
+            all). Both need ``loss_weight=0`` (train them with the detector's
+            ``referent_loss``). None: the additive bias.
+        keep_slope (float): Slope of ``'below-zero'`` above zero (> 0: a fitting distractor
+            still gets a gradient).
+        candidate_score (float): See ``'below-best'``.
         norm_cfg (dict): Norm after ``ψ``'s conv.
         act_cfg (dict): Activation after it.
         init_cfg (dict, optional): mmengine init config.
@@ -151,6 +174,9 @@ class PromptHeatmapPrior(BaseModule):
         shared_coefficients: bool = False,
         loss_weight: float = 1.0,
         init_logit: float = -2.19,
+        suppress: Optional[str] = None,
+        keep_slope: float = 0.05,
+        candidate_score: float = 0.2,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
         init_cfg: Optional[dict] = None,
@@ -171,6 +197,22 @@ class PromptHeatmapPrior(BaseModule):
             )
         if loss_weight < 0:
             raise ValueError(f'PromptHeatmapPrior: loss_weight must be >= 0, got {loss_weight}')
+        if not 0 < candidate_score < 1:
+            raise ValueError(
+                f'PromptHeatmapPrior: candidate_score must be in (0, 1), got {candidate_score}'
+            )
+        if suppress not in SUPPRESS_MODES:
+            raise ValueError(
+                f'PromptHeatmapPrior: suppress must be one of {SUPPRESS_MODES}, got {suppress!r}'
+            )
+        if not 0 < keep_slope <= 1:
+            raise ValueError(f'PromptHeatmapPrior: keep_slope must be in (0, 1], got {keep_slope}')
+        if suppress is not None and loss_weight > 0:
+            raise ValueError(
+                f'PromptHeatmapPrior: suppress={suppress!r} has no loss of its own (its output '
+                'cannot reach a referent heatmap of 1): set loss_weight=0 and train it with the '
+                "detector's referent_loss"
+            )
         if min(sizes) <= 0 or min(x_step, y_step) <= 0:
             raise ValueError(
                 'PromptHeatmapPrior: in_channels, text_channels, num_classes, token_channels, '
@@ -189,6 +231,9 @@ class PromptHeatmapPrior(BaseModule):
         self.y_step = y_step
         self.loss_weight = float(loss_weight)
         self.init_logit = float(init_logit)
+        self.suppress = suppress
+        self.keep_slope = float(keep_slope)
+        self.candidate_logit = math.log(candidate_score / (1 - candidate_score))
         self.num_position = self.position.num_channels
         self.token_mlp = nn.Sequential(
             nn.Linear(text_channels, token_channels),
@@ -310,6 +355,7 @@ class PromptHeatmapPrior(BaseModule):
         text: TextFeatures,
         prompts: Optional[Sequence[str]] = None,
         points: Optional[Sequence[Optional[Tensor]]] = None,
+        heatmap: Optional[Tensor] = None,
     ) -> Tensor:
         """The bias to add to the heatmap logits.
 
@@ -322,9 +368,12 @@ class PromptHeatmapPrior(BaseModule):
                 ``word_buckets`` or ``quantity_buckets``).
             points (Sequence[Tensor], optional): One radar cloud ``(N_i, F)`` per map (needed
                 with ``motion_map``).
+            heatmap (Tensor, optional): The head's heatmap logits ``(B, N, H, W)`` before the
+                prior (the candidates of ``suppress='below-best'``).
 
         Returns:
-            Tensor: ``(B, N, H, W)`` logit bias.
+            Tensor: ``(B, N, H, W)`` logit bias (minus its maximum over ``N, H, W`` per prompt
+            with ``suppress``).
 
         Raises:
             ValueError: Shapes that do not match the module or each other, or missing
@@ -380,7 +429,27 @@ class PromptHeatmapPrior(BaseModule):
             )
         if self.quantity_buckets:
             bias = bias + self._quantity_bias(p, prompts, motion, h, w)
-        return bias + self.w_bias(p)[:, :, None, None]
+        bias = bias + self.w_bias(p)[:, :, None, None]
+        if self.suppress == 'below-zero':
+            return torch.minimum(bias, self.keep_slope * bias)
+        if self.suppress == 'below-best':  # <= 0 also where a non-candidate cell has more
+            return (bias - self._best_candidate(bias, heatmap)[:, None, None, None]).clamp(max=0)
+        return bias
+
+    def _best_candidate(self, bias: Tensor, heatmap: Optional[Tensor]) -> Tensor:
+        """``(B,)``: the largest bias among the head's candidates (``'below-best'``)."""
+        flat = bias.flatten(1)
+        best = flat.amax(1)
+        if heatmap is None:
+            return best
+        if heatmap.shape != bias.shape:
+            raise ValueError(
+                f'PromptHeatmapPrior: heatmap {tuple(heatmap.shape)} for a bias of '
+                f'{tuple(bias.shape)}'
+            )
+        candidate = heatmap.detach().flatten(1) >= self.candidate_logit
+        masked = flat.masked_fill(~candidate, float('-inf')).amax(1)
+        return torch.where(candidate.any(1), masked, best)
 
     def _metric_grid(self, height: int, width: int, device: torch.device) -> Tensor:
         """``(2, H, W)`` forward distance x and range of every cell centre (m)."""
