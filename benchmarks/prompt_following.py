@@ -70,7 +70,9 @@ VARIANTS = {
     'ggf-php': dict(config='php'),
     'ggf-php-no-referents': dict(config='php', referents=False),
     'ggf-php-additive': dict(config='php', prior=dict(suppress=None, loss_weight=1.0)),
-    'ggf-php-below-best': dict(config='php', prior=dict(suppress='below-best')),
+    'ggf-php-candidates': dict(config='php', prior=dict(candidate_score=0.2)),
+    'ggf-php-margin2': dict(config='php', prior=dict(best_margin=2.0)),
+    'ggf-php-below-zero': dict(config='php', prior=dict(suppress='below-zero')),
     'ggf-php-additive-no-own-loss': dict(config='php', prior=dict(suppress=None, loss_weight=0.0)),
     'ggf-php-additive-no-own-loss-lr1': dict(
         config='php', prior=dict(suppress=None, loss_weight=0.0), prior_lr_mult=1.0

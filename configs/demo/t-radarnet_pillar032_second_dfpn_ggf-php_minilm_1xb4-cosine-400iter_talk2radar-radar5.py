@@ -27,9 +27,10 @@ model = dict(
         # "on the left" means the same for every class: one set of place / motion / quantity
         # coefficients for all (the content and constant terms stay per class)
         shared_coefficients=True,
-        # lower the answer where the prompt does not hold, never raise the background: the
-        # additive bias made the demo's losses spike (benchmarks/README.md, prompt following)
-        suppress='below-zero',
+        # lower the answer where the prompt does not hold, relative to where it holds best;
+        # never raise the background: the additive bias made the demo's losses spike
+        # (benchmarks/README.md, prompt following)
+        suppress='below-best',
         loss_weight=0.0,
     ),
     # referents against the objects of the same frame the prompt leaves out (the frame's other

@@ -21,7 +21,7 @@ def test_the_config_is_the_ggf_demo_plus_the_heatmap_prior_and_the_referent_loss
     prior = cfg.model.heatmap_prior
     assert prior.type == 'PromptHeatmapPrior'
     assert prior.point_cloud_range == cfg.point_cloud_range
-    assert prior.suppress == 'below-zero' and prior.loss_weight == 0
+    assert prior.suppress == 'below-best' and prior.loss_weight == 0
     assert cfg.model.referent_loss == dict(loss_weight=1.0)
     assert cfg.train_dataloader.dataset.frame_distractors is True
     assert cfg.optim_wrapper.paramwise_cfg.custom_keys == {'heatmap_prior': dict(lr_mult=5.0)}

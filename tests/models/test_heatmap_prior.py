@@ -122,6 +122,7 @@ def test_word_table_reads_the_prompts_words():
         (dict(suppress='below-zero'), 'set loss_weight=0'),
         (dict(suppress='below'), 'suppress must be one of'),
         (dict(keep_slope=0.0), 'keep_slope'),
+        (dict(best_margin=-1.0), 'best_margin'),
         (dict(candidate_score=1.0), 'candidate_score'),
     ],
 )
@@ -179,11 +180,20 @@ def test_a_suppressing_prior_is_relative_to_the_heads_best_candidate():
     # every other cell is lowered by its bias below the candidate's (0 where it is higher)
     want = (bias - bias[0, 1, 4, 5]).clamp(max=0)
     assert torch.allclose(out, want, atol=1e-5)
-    # no candidate at all: relative to the largest bias, as without a heatmap
+    # no candidate at all: relative to the largest bias, as without a heatmap or without
+    # candidate_score (the default)
     none = prior(x, text, heatmap=torch.full((1, 3, 10, 12), -5.0))
     assert torch.allclose(none, prior(x, text), atol=1e-6)
+    assert torch.allclose(raw(x, text, heatmap=heatmap), bias)
     with pytest.raises(ValueError, match='heatmap'):
         prior(x, text, heatmap=torch.zeros(1, 2, 10, 12))
+    # with a margin, cells within it of the best candidate keep the head's score too
+    margin = build(suppress='below-best', loss_weight=0.0, candidate_score=0.2, best_margin=1.0)
+    margin.load_state_dict(prior.state_dict())
+    margin.eval()
+    wide = margin(x, text, heatmap=heatmap)
+    assert torch.allclose(wide, (bias - bias[0, 1, 4, 5] + 1.0).clamp(max=0), atol=1e-5)
+    assert (wide == 0).sum() > (out == 0).sum()
 
 
 def test_a_prior_suppressing_below_zero_keeps_every_fitting_object():

@@ -26,9 +26,9 @@ model = dict(
         # "on the left" means the same for every class: one set of place / motion / quantity
         # coefficients for all (the content and constant terms stay per class)
         shared_coefficients=True,
-        # lower the answer where the prompt does not hold, relative to the head's best
-        # candidate; never raise the background
-        suppress='below-zero',
+        # lower the answer where the prompt does not hold, relative to where it holds best;
+        # never raise the background
+        suppress='below-best',
         loss_weight=0.0,
     ),
     referent_loss=dict(loss_weight=1.0),

@@ -13,7 +13,7 @@ per-cell features, with coefficients read from the prompt::
                  (each over the square root of its number of features)
     heatmap[c] = heatmap[c] + bias[c]          (suppress='below-zero': + min(bias, keep_slope bias);
                                                 'below-best': + min(bias - m, 0), m the largest
-                                                bias of the head's own candidate detections)
+                                                bias of the prompt)
 
 * ``φ`` (fixed, :func:`~t2r_plugin.models.layers.bev_position.bev_position_encoding`): x, y,
   range, azimuth and soft steps along x and y, whose differences make side and depth bands;
@@ -135,17 +135,21 @@ class PromptHeatmapPrior(BaseModule):
             gradient norms in the thousands). ``'below-zero'``: return ``bias`` where it is
             negative and ``keep_slope * bias`` where it is positive: every object the prompt
             fits keeps about the head's score, however many there are. ``'below-best'``: return
-            ``min(bias - m, 0)``, ``m`` the largest bias of the prompt's candidate detections
-            (the class channels and cells where the head's heatmap before the prior scores at
-            least ``candidate_score``; the largest bias of all where there is none or without
-            the heatmap): relative to the best candidate, so further referents are lowered by
-            how much less they fit. Neither saturates as a sigmoid gate does (a gate of
+            ``min(bias - m, 0)``, ``m`` the prompt's largest bias over all classes and cells
+            (with ``candidate_score``: over its candidate detections, the class channels and
+            cells where the head's heatmap before the prior scores at least that; over all
+            where there is none): relative to the best, so further referents are lowered by how
+            much less they fit. Neither saturates as a sigmoid gate does: a gate of
             ``log σ(bias + 2)`` learned the class, its "keep" side saturated, and no place at
-            all). Both need ``loss_weight=0`` (train them with the detector's
+            all, and so did ``'below-best'`` with ``best_margin=2`` (no gradient within the
+            margin). Both need ``loss_weight=0`` (train them with the detector's
             ``referent_loss``). None: the additive bias.
         keep_slope (float): Slope of ``'below-zero'`` above zero (> 0: a fitting distractor
             still gets a gradient).
-        candidate_score (float): See ``'below-best'``.
+        candidate_score (float, optional): See ``'below-best'`` (None: every cell).
+        best_margin (float): With ``'below-best'``, cells within this many logits of the best
+            candidate keep the head's score (``min(bias - m + best_margin, 0)``): a prompt's
+            further referents fit about as well as its best one.
         norm_cfg (dict): Norm after ``ψ``'s conv.
         act_cfg (dict): Activation after it.
         init_cfg (dict, optional): mmengine init config.
@@ -176,7 +180,8 @@ class PromptHeatmapPrior(BaseModule):
         init_logit: float = -2.19,
         suppress: Optional[str] = None,
         keep_slope: float = 0.05,
-        candidate_score: float = 0.2,
+        candidate_score: Optional[float] = None,
+        best_margin: float = 0.0,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
         init_cfg: Optional[dict] = None,
@@ -197,7 +202,7 @@ class PromptHeatmapPrior(BaseModule):
             )
         if loss_weight < 0:
             raise ValueError(f'PromptHeatmapPrior: loss_weight must be >= 0, got {loss_weight}')
-        if not 0 < candidate_score < 1:
+        if candidate_score is not None and not 0 < candidate_score < 1:
             raise ValueError(
                 f'PromptHeatmapPrior: candidate_score must be in (0, 1), got {candidate_score}'
             )
@@ -233,7 +238,12 @@ class PromptHeatmapPrior(BaseModule):
         self.init_logit = float(init_logit)
         self.suppress = suppress
         self.keep_slope = float(keep_slope)
-        self.candidate_logit = math.log(candidate_score / (1 - candidate_score))
+        if best_margin < 0:
+            raise ValueError(f'PromptHeatmapPrior: best_margin must be >= 0, got {best_margin}')
+        self.best_margin = float(best_margin)
+        self.candidate_logit = (
+            None if candidate_score is None else math.log(candidate_score / (1 - candidate_score))
+        )
         self.num_position = self.position.num_channels
         self.token_mlp = nn.Sequential(
             nn.Linear(text_channels, token_channels),
@@ -433,14 +443,15 @@ class PromptHeatmapPrior(BaseModule):
         if self.suppress == 'below-zero':
             return torch.minimum(bias, self.keep_slope * bias)
         if self.suppress == 'below-best':  # <= 0 also where a non-candidate cell has more
-            return (bias - self._best_candidate(bias, heatmap)[:, None, None, None]).clamp(max=0)
+            best = self._best_candidate(bias, heatmap)[:, None, None, None]
+            return (bias - best + self.best_margin).clamp(max=0)
         return bias
 
     def _best_candidate(self, bias: Tensor, heatmap: Optional[Tensor]) -> Tensor:
         """``(B,)``: the largest bias among the head's candidates (``'below-best'``)."""
         flat = bias.flatten(1)
         best = flat.amax(1)
-        if heatmap is None:
+        if heatmap is None or self.candidate_logit is None:
             return best
         if heatmap.shape != bias.shape:
             raise ValueError(
