@@ -100,13 +100,17 @@ def test_distractors_leave_the_heads_ground_truth():
     assert float(with_distractors['loss_referents']) != float(without['loss_referents'])
 
 
-@pytest.mark.usefixtures('mmdet3d_scope')
-def test_the_loss_scores_the_cells_of_the_heads_own_targets():
+def _one_frame():
+    """The model in training mode, its head, and one preprocessed frame with distractors."""
     model, cfg, pcr = detector()
     model.train()
-    head = model.pts_bbox_head
-    items = _frames(cfg, pcr, ['the car ahead'])
-    data = model.data_preprocessor(_batch(items), True)
+    data = model.data_preprocessor(_batch(_frames(cfg, pcr, ['the car ahead'])), True)
+    return model, model.pts_bbox_head, data
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_the_loss_scores_the_cells_of_the_heads_own_targets():
+    model, head, data = _one_frame()
     seen = []
     hook = head.register_forward_hook(
         lambda m, a, out: seen.append(torch.cat([t[0]['heatmap'] for t in out], dim=1))
@@ -140,11 +144,7 @@ def test_the_loss_scores_the_cells_of_the_heads_own_targets():
 
 @pytest.mark.usefixtures('mmdet3d_scope')
 def test_the_loss_lowers_the_distractors_scores_and_raises_the_referents():
-    model, cfg, pcr = detector()
-    model.train()
-    head = model.pts_bbox_head
-    items = _frames(cfg, pcr, ['the car ahead'])
-    data = model.data_preprocessor(_batch(items), True)
+    model, head, data = _one_frame()
     gt = data['data_samples'][0].gt_instances_3d.clone()
     state = {k: v.clone() for k, v in model.state_dict().items()}
     # the heatmap branches alone: the features under them stay, so what moves is the logit
