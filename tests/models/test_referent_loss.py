@@ -89,6 +89,8 @@ def test_distractors_leave_the_heads_ground_truth():
     torch.manual_seed(0)
     data = model.data_preprocessor(_batch(items), True)
     with_distractors = model.loss(data['inputs'], data['data_samples'])
+    # the caller's samples keep their ground truth (a second loss call sees the same batch)
+    assert [len(s.gt_instances_3d) for s in data['data_samples']] == [3, 3]
     torch.manual_seed(0)
     data = model.data_preprocessor(_batch(plain), True)
     without = model.loss(data['inputs'], data['data_samples'])

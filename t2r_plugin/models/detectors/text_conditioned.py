@@ -49,6 +49,7 @@ encoder, middle encoder and backbone run once; fusion, neck and head run on a ba
 from __future__ import annotations
 
 import contextlib
+import copy
 from typing import Dict, Iterator, List, Optional, Sequence
 
 import torch
@@ -429,10 +430,15 @@ class TextConditionedMixin:
         """
         from t2r_plugin.datasets.distractors import split_distractors
 
-        distractors = []
+        distractors, samples = [], []
         for sample in batch_data_samples:
-            sample.gt_instances_3d, others = split_distractors(sample.gt_instances_3d)
+            referents, others = split_distractors(sample.gt_instances_3d)
+            if len(others):  # a shallow copy: the caller's samples keep their ground truth
+                sample = copy.copy(sample)
+                sample.gt_instances_3d = referents
+            samples.append(sample)
             distractors.append(others)
+        batch_data_samples = samples
         with self.text_conditioning(batch_data_samples, inputs=batch_inputs_dict):
             losses = super().loss(batch_inputs_dict, batch_data_samples, **kwargs)
         if self.heatmap_prior is not None and self.heatmap_prior.loss_weight > 0:
