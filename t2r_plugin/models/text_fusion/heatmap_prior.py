@@ -141,8 +141,8 @@ class PromptHeatmapPrior(BaseModule):
             where there is none): relative to the best, so further referents are lowered by how
             much less they fit. Neither saturates as a sigmoid gate does: a gate of
             ``log σ(bias + 2)`` learned the class, its "keep" side saturated, and no place at
-            all, and so did ``'below-best'`` with ``best_margin=2`` (no gradient within the
-            margin). Both need ``loss_weight=0`` (train them with the detector's
+            all, and so did ``'below-best'`` over the candidates with ``best_margin=2`` (no
+            gradient within the margin). Both need ``loss_weight=0`` (train them with the detector's
             ``referent_loss``). None: the additive bias.
         keep_slope (float): Slope of ``'below-zero'`` above zero (> 0: a fitting distractor
             still gets a gradient).
