@@ -23,7 +23,8 @@ with ``FrameGroupedSampler``: the prompts of a frame one after another), ``ggf-p
 the Prompt Heatmap Prior and the referent loss on frame distractors: the shipped
 ``configs/demo/*_ggf-php_*``), ``ggf-php-no-referents`` (the same without the referent loss and
 the distractors), ``ggf-php-additive`` (the prior's additive bias with its own heatmap loss, as
-before ``suppress``), ``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca``
+before ``suppress``), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the
+other suppressing forms), ``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca``
 (GGF replaced by HDP / MHCA), ``text-blind``.
 
     python benchmarks/prompt_following.py                               # demo size: 600 frames,
@@ -59,9 +60,8 @@ from common import (  # noqa: E402
 
 #: variant -> its shipped demo config (``config``: ggf, pgf or php) and what changes: the text
 #: fusion stage, ``FrameGroupedSampler`` batches (``grouped``), the referent loss on frame
-#: distractors (``referents``: True on, False off, absent as the config has it),
-#: PromptHeatmapPrior options (``prior``) and the prior's learning-rate multiplier
-#: (``prior_lr_mult``)
+#: distractors (``referents``: True on, False off, absent as the config has it) and
+#: PromptHeatmapPrior options (``prior``)
 VARIANTS = {
     'ggf': dict(config='ggf'),
     'ggf-referents': dict(config='ggf', referents=True),
@@ -73,10 +73,6 @@ VARIANTS = {
     'ggf-php-candidates': dict(config='php', prior=dict(candidate_score=0.2)),
     'ggf-php-margin2': dict(config='php', prior=dict(best_margin=2.0)),
     'ggf-php-below-zero': dict(config='php', prior=dict(suppress='below-zero')),
-    'ggf-php-additive-no-own-loss': dict(config='php', prior=dict(suppress=None, loss_weight=0.0)),
-    'ggf-php-additive-no-own-loss-lr1': dict(
-        config='php', prior=dict(suppress=None, loss_weight=0.0), prior_lr_mult=1.0
-    ),
     'hdp': dict(config='ggf', stage=dict(type='HadamardFusion')),
     'mhca': dict(config='ggf', stage=dict(type='CrossAttentionFusion', num_heads=8)),
     'text-blind': dict(config='ggf', stage='text-blind'),
@@ -107,9 +103,6 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         cfg.train_dataloader.sampler = dict(type='FrameGroupedSampler', shuffle=True)
     if 'prior' in spec:
         cfg.model.heatmap_prior.update(spec['prior'])
-    if 'prior_lr_mult' in spec:
-        keys = cfg.optim_wrapper.setdefault('paramwise_cfg', {}).setdefault('custom_keys', {})
-        keys['heatmap_prior'] = dict(lr_mult=spec['prior_lr_mult'])
     if 'referents' in spec:
         cfg.train_dataloader.dataset.frame_distractors = spec['referents']
         cfg.model.referent_loss = dict(loss_weight=1.0) if spec['referents'] else None

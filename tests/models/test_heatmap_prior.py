@@ -503,3 +503,27 @@ def test_a_head_without_heatmaps_is_a_clear_error():
     cfg.model.heatmap_prior = dict(type='PromptHeatmapPrior', point_cloud_range=PCR)
     with pytest.raises(TypeError, match='CenterPoint-style head'):
         MODELS.build(cfg.model)
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_a_detector_hands_its_heatmap_to_a_prior_that_reads_candidates():
+    cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
+    pcr = crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
+    cfg.model.heatmap_prior = dict(
+        type='PromptHeatmapPrior',
+        point_cloud_range=pcr,
+        suppress='below-best',
+        loss_weight=0.0,
+        candidate_score=0.05,
+    )
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    model.eval()
+    seen = []
+    model.heatmap_prior.register_forward_hook(lambda m, a, out: seen.append(a))
+    points, sample = _frames(cfg, pcr, ['the car on the left'])[0]
+    data = model.data_preprocessor(_batch([(points, sample)]), False)
+    with torch.no_grad():
+        model.predict(data['inputs'], data['data_samples'])
+    x, _, _, _, heatmap = seen[0]
+    assert heatmap is not None and heatmap.shape == (1, 3) + x.shape[2:]

@@ -283,13 +283,17 @@ class TextConditionedMixin:
         points = None
         if prior.motion_map is not None:
             points = ctx.points_per_prompt(prior.motion_points_key)
+        # the head's own heatmap only for a prior that reads its candidates
+        reads_heatmap = getattr(prior, 'candidate_logit', None) is not None
         biases = [
             prior(
                 f,
                 ctx.text,
                 ctx.prompts,
                 points,
-                torch.cat([levels[lvl]['heatmap'] for levels in output], dim=1),
+                torch.cat([levels[lvl]['heatmap'] for levels in output], dim=1)
+                if reads_heatmap
+                else None,
             ).split(self._prior_task_classes, dim=1)
             for lvl, f in enumerate(feats)
         ]
