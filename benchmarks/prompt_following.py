@@ -22,8 +22,8 @@ Variants: ``ggf`` (the demo-size T-RadarNet, the paper's GGF), ``pgf`` (the same
 with ``FrameGroupedSampler``: the prompts of a frame one after another), ``ggf-php`` (GGF plus
 the Prompt Heatmap Prior and the referent loss on frame distractors: the shipped
 ``configs/demo/*_ggf-php_*``), ``ggf-php-no-referents`` (the same without the referent loss and
-the distractors), ``ggf-php-additive`` (the prior's additive bias with its own heatmap loss, as
-before ``suppress``), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the
+the distractors), ``ggf-php-additive`` (the shipped config with the prior's additive bias and
+its own heatmap loss), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the
 other suppressing forms), ``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca``
 (GGF replaced by HDP / MHCA), ``text-blind``.
 
