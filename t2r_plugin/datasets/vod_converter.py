@@ -47,7 +47,6 @@ import json
 import os
 import os.path as osp
 import sys
-import tempfile
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
@@ -63,7 +62,7 @@ from t2r_plugin.io.kitti import (
     read_label_lines,
     read_text_lines,
 )
-from t2r_plugin.io.outputs import atomic_write, describe_os_error, output_group
+from t2r_plugin.io.outputs import atomic_write, describe_os_error, output_group, probe_writable
 from t2r_plugin.io.safe_load import info_file_bytes
 from t2r_plugin.io.vod_release import (
     SPLIT_PARTS,
@@ -517,9 +516,7 @@ def _prepare_out_dir(out_dir: str) -> bool:
     created = not osp.exists(out_dir)
     try:
         os.makedirs(out_dir, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out_dir, prefix='.t2r-write-check-')
-        os.close(fd)
-        os.remove(probe)
+        probe_writable(out_dir)
     except OSError as err:
         raise InvalidInputError(
             f'{out_dir}: cannot write the output folder ({describe_os_error(err)})'

@@ -95,13 +95,25 @@ def check_output_file(path: PathLike, what: str = 'output file') -> str:
     if not osp.isdir(folder):
         raise InvalidInputError(f'{path}: cannot write the {what}: {folder} is not a folder')
     try:
-        with tempfile.NamedTemporaryFile(dir=folder, prefix='.t2r-write-check-'):
-            pass
+        probe_writable(folder)
     except OSError as err:
         raise InvalidInputError(
             f'{path}: cannot write the {what} ({err.strerror or err})'
         ) from None
     return str(path)
+
+
+def probe_writable(folder: PathLike) -> None:
+    """Create and delete an empty file in ``folder`` (is it writable?).
+
+    The stopping signals are held meanwhile: an interruption between the two would leave the
+    probe behind.
+
+    Raises:
+        OSError: No file can be created there.
+    """
+    with signals_held(), tempfile.NamedTemporaryFile(dir=folder, prefix='.t2r-write-check-'):
+        pass
 
 
 def current_umask() -> int:
@@ -196,17 +208,45 @@ def signals_held() -> Iterator[None]:
     """Hold back SIGINT / SIGTERM / SIGHUP for the block (delivered when it ends).
 
     Used around the renames that swap outputs in, so that an interruption cannot leave half
-    of them. Where signal masks are not available (not POSIX) the block just runs.
+    of them, and around making a temporary file or folder until its name is kept for the
+    cleanup. In the main thread the stop signals' Python handlers are replaced by one that
+    records the signal, and the handler the signal had is called with it when the block ends
+    (SIGINT's raises ``KeyboardInterrupt``, ``t2r``'s SIGTERM / SIGHUP handler
+    :class:`~t2r_plugin.errors.Interrupted`; where a signal had its default action it is
+    raised again). A signal mask alone is not enough: a process-directed signal goes to any
+    thread that does not block it (torch's and the test runner's threads), and Python then
+    runs the handler in the main thread all the same. Elsewhere (another thread, no POSIX
+    masks) the calling thread's mask is set, or the block just runs.
     """
-    mask = getattr(signal, 'pthread_sigmask', None)
-    if mask is None:
-        yield
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        mask = getattr(signal, 'pthread_sigmask', None)
+        if mask is None:
+            yield
+            return
+        old = mask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        try:
+            yield
+        finally:
+            mask(signal.SIG_SETMASK, old)
         return
-    old = mask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    pending: List[int] = []
+    saved = {}
+    for signum in _STOP_SIGNALS:
+        if signal.getsignal(signum) is not None:  # None: set outside Python, left as it is
+            saved[signum] = signal.signal(signum, lambda s, frame: pending.append(s))
     try:
         yield
     finally:
-        mask(signal.SIG_SETMASK, old)
+        for signum, handler in saved.items():
+            signal.signal(signum, handler)
+        for signum in dict.fromkeys(pending):  # each signal once, in the order they came
+            handler = saved[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
 
 
 # --------------------------------------------------------------------------------------------
@@ -305,16 +345,21 @@ def atomic_write(path: PathLike, write: Callable[[BinaryIO], Any]) -> None:
     folder = osp.dirname(osp.abspath(path))
     remove_leftovers(path)
     ext = osp.splitext(path)[1]
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=temporary_name(path, 'tmp'), suffix=ext)
+    tmp = None
     try:
-        with naming_path(path), os.fdopen(fd, 'wb') as f:
+        # held: a signal between creating the file and naming it here would leave it behind
+        with signals_held():
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=temporary_name(path, 'tmp'), suffix=ext)
+            f = os.fdopen(fd, 'wb')
+        with naming_path(path), f:
             write(f)
             f.flush()
             os.fsync(f.fileno())  # a full disk shows here, not after the rename
         os.chmod(tmp, replacement_mode(path, 0o666))
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.remove(tmp)
         raise
     commit_files([(tmp, path)])
 
@@ -355,13 +400,16 @@ def replace_dir(target: PathLike) -> Iterator[str]:
     target = osp.abspath(os.fspath(target))
     if osp.islink(target) and osp.isdir(target):
         target = osp.realpath(target)
-    tmp = temporary_sibling(target, 'new')
+    tmp = None
     try:
+        with signals_held():  # a signal between creating and naming it would leave it behind
+            tmp = temporary_sibling(target, 'new')
         with naming_path(target):
             yield tmp
         os.chmod(tmp, replacement_mode(target, 0o777))
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
     old = None
     try:

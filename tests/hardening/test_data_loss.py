@@ -155,3 +155,91 @@ def test_atomic_outputs_get_the_modes_open_and_mkdir_would_give(tmp_path):
         assert (tmp_path / 'folder').stat().st_mode & 0o777 == 0o750
     finally:
         os.umask(old_mask)
+
+
+def _interrupted_right_after(monkeypatch, module, name):
+    """``module.name`` (a tempfile maker) sends this process SIGTERM as soon as it has made its
+    file or folder, and SIGTERM raises :class:`Interrupted` (as in ``t2r``): the signal comes
+    at the worst moment, before the caller has the name to clean up."""
+    import signal
+
+    from t2r_plugin.errors import Interrupted
+
+    make = getattr(module, name)
+
+    def made_then_signalled(*args, **kwargs):
+        made = make(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return made
+
+    def stop(signum, frame):
+        raise Interrupted(signum)
+
+    monkeypatch.setattr(module, name, made_then_signalled)
+    previous = signal.signal(signal.SIGTERM, stop)
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+@pytest.mark.parametrize('writer', ['replace_dir', 'atomic_write', 'write_label_folder'])
+def test_a_signal_right_after_a_temporary_is_made_leaves_nothing_behind(
+    writer, tmp_path, monkeypatch
+):
+    import tempfile
+
+    from t2r_plugin.errors import Interrupted
+    from t2r_plugin.evaluation.functional.label_dirs import write_label_folder
+    from t2r_plugin.io.outputs import atomic_write_text, replace_dir
+
+    target = tmp_path / 'out'
+    maker = 'mkstemp' if writer == 'atomic_write' else 'mkdtemp'
+    restore = _interrupted_right_after(monkeypatch, tempfile, maker)
+    try:
+        with pytest.raises(Interrupted):
+            if writer == 'replace_dir':
+                with replace_dir(target) as staging:
+                    Path(staging, 'x.txt').write_text('x')
+            elif writer == 'atomic_write':
+                atomic_write_text(target, 'new')
+            else:
+                write_label_folder(str(target), {'00001': 'Car 0 0 0'})
+    finally:
+        restore()
+    # the labels' folder itself is made first (as mkdir would); nothing temporary is left
+    left = sorted(p.name for p in tmp_path.rglob('*'))
+    assert left == (['out'] if writer == 'write_label_folder' else []), left
+
+
+def test_signals_held_hold_a_signal_back_while_other_threads_run():
+    """A process-directed signal goes to any thread that does not block it; the block must
+    still not be interrupted, and the signal must arrive when it ends."""
+    import signal
+    import threading
+    import time
+
+    from t2r_plugin.errors import Interrupted
+    from t2r_plugin.io.outputs import signals_held
+
+    def stop(signum, frame):
+        raise Interrupted(signum)
+
+    done = threading.Event()
+
+    def busy() -> None:  # a running thread that does not block the signal
+        while not done.is_set():
+            sum(range(1000))
+
+    threading.Thread(target=busy, daemon=True).start()
+    previous = signal.signal(signal.SIGTERM, stop)
+    reached = []
+    try:
+        with pytest.raises(Interrupted):
+            with signals_held():
+                os.kill(os.getpid(), signal.SIGTERM)
+                for _ in range(50):  # time in which Python would run the handler
+                    reached.append(1)
+                    time.sleep(0.002)
+        assert len(reached) == 50
+        assert signal.getsignal(signal.SIGTERM) is stop  # the handler is back
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        done.set()

@@ -22,6 +22,7 @@ from t2r_plugin.io.outputs import (
     check_output_file,
     commit_files,
     naming_path,
+    signals_held,
     temporary_sibling,
 )
 
@@ -137,8 +138,10 @@ def write_label_folder(folder: str, files: Dict[str, str]) -> None:
     failing rename rolls back the others). Other files in ``folder`` stay.
     """
     os.makedirs(folder, exist_ok=True)
-    tmp = temporary_sibling(folder, 'labels')
+    tmp = None
     try:
+        with signals_held():  # a signal between creating and naming it would leave it behind
+            tmp = temporary_sibling(folder, 'labels')
         with naming_path(folder):  # a full disk names the folder
             for name, text in files.items():
                 path = id_file_path(tmp, name, '.txt', 'label file name')
@@ -149,4 +152,5 @@ def write_label_folder(folder: str, files: Dict[str, str]) -> None:
             [(osp.join(tmp, f'{name}.txt'), osp.join(folder, f'{name}.txt')) for name in files]
         )
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
