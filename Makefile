@@ -13,8 +13,9 @@ PYTEST_ARGS ?=
 # Test workers (pytest-xdist): the machines have 2 cores; TEST_WORKERS=0 runs in one process.
 TEST_WORKERS ?= 2
 # Whole test modules to a worker: a module's fixtures (a trained run, a README's commands) are
-# then made once, not once in each worker that gets one of its tests.
-XDIST = -n $(TEST_WORKERS) --dist loadscope
+# then made once, not once in each worker that gets one of its tests. In the order of
+# tests/conftest.py (modules with slow end-to-end runs first), not by number of tests.
+XDIST = -n $(TEST_WORKERS) --dist loadscope --no-loadscope-reorder
 
 .PHONY: setup demo test test-fast test-fast-openmmlab-2.1 lint format
 

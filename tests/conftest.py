@@ -56,6 +56,25 @@ TALK2CAR_SET = dict(num_scenes=3, samples_per_scene=3, seed=3)
 VOD_SET = dict(num_frames=24, seed=0, sensors=('lidar',), prompts=False)
 
 
+def pytest_collection_modifyitems(config, items):
+    """Modules with slow tests first, then the others by their number of tests.
+
+    ``make test`` hands whole modules to two xdist workers in this order
+    (``--dist loadscope --no-loadscope-reorder``): a module of one long end-to-end run
+    scheduled last (xdist's own order sorts modules by their number of tests only) kept one
+    worker busy while the other had nothing left. The order within a module stays.
+    """
+    groups = {}
+    for item in items:
+        groups.setdefault(item.nodeid.split('::', 1)[0], []).append(item)
+
+    def heavy_first(name):
+        module = groups[name]
+        return (not any(i.get_closest_marker('slow') for i in module), -len(module))
+
+    items[:] = [item for name in sorted(groups, key=heavy_first) for item in groups[name]]
+
+
 @pytest.fixture(autouse=True)
 def _seed_everything():
     import torch
