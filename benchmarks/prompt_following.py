@@ -24,8 +24,11 @@ the Prompt Heatmap Prior and the referent loss on frame distractors: the shipped
 ``configs/demo/*_ggf-php_*``), ``ggf-php-no-referents`` (the same without the referent loss and
 the distractors), ``ggf-php-additive`` (the shipped config with the prior's additive bias and
 its own heatmap loss), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the
-other suppressing forms), ``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca``
-(GGF replaced by HDP / MHCA), ``text-blind``.
+other suppressing forms), ``ggf-php-peaks`` (the shipped config with the prior taken at
+the head's peak of each 3 x 3 window: ``peak_window=3``), ``ggf-php-peaks-at-test`` (the
+``ggf-php`` checkpoint, not trained again, evaluated with ``peak_window=3``),
+``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca`` (GGF replaced by HDP /
+MHCA), ``text-blind``.
 
     python benchmarks/prompt_following.py                               # demo size: 600 frames,
                                                                         # 400 iterations
@@ -61,7 +64,8 @@ from common import (  # noqa: E402
 #: variant -> its shipped demo config (``config``: ggf, pgf or php) and what changes: the text
 #: fusion stage, ``FrameGroupedSampler`` batches (``grouped``), the referent loss on frame
 #: distractors (``referents``: True on, False off, absent as the config has it) and
-#: PromptHeatmapPrior options (``prior``)
+#: PromptHeatmapPrior options (``prior``); ``checkpoint_of``: not trained, the named variant's
+#: checkpoint (trained in the same run or an earlier one in ``--work-dir``) evaluated as is
 VARIANTS = {
     'ggf': dict(config='ggf'),
     'ggf-referents': dict(config='ggf', referents=True),
@@ -73,6 +77,8 @@ VARIANTS = {
     'ggf-php-candidates': dict(config='php', prior=dict(candidate_score=0.2)),
     'ggf-php-margin2': dict(config='php', prior=dict(best_margin=2.0)),
     'ggf-php-below-zero': dict(config='php', prior=dict(suppress='below-zero')),
+    'ggf-php-peaks': dict(config='php', prior=dict(peak_window=3)),
+    'ggf-php-peaks-at-test': dict(config='php', prior=dict(peak_window=3), checkpoint_of='ggf-php'),
     'hdp': dict(config='ggf', stage=dict(type='HadamardFusion')),
     'mhca': dict(config='ggf', stage=dict(type='CrossAttentionFusion', num_heads=8)),
     'text-blind': dict(config='ggf', stage='text-blind'),
@@ -108,6 +114,15 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         cfg.model.referent_loss = dict(loss_weight=1.0) if spec['referents'] else None
     cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
     return cfg
+
+
+def validate(cfg, checkpoint: str) -> Dict[str, float]:
+    """The val split's metrics of ``checkpoint`` under ``cfg`` (mmengine's ``Runner.val``)."""
+    from mmengine.registry import RUNNERS
+
+    cfg = cfg.copy()
+    cfg.load_from = checkpoint
+    return {k: float(v) for k, v in RUNNERS.build(cfg).val().items()}
 
 
 def time_variants(cfgs: Dict[str, object], data_root: str, reps: int) -> Dict[str, Dict]:
@@ -236,7 +251,16 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         cfg = variant_config(name, data_root, work_dir, args.iters, args.seed, args.val_samples)
         ckpt = osp.join(work_dir, f'iter_{args.iters}.pth')
         saved = osp.join(work_dir, 'val_metrics.json')
-        if args.reuse and osp.isfile(ckpt) and osp.isfile(saved):
+        source = VARIANTS[name].get('checkpoint_of')
+        if source is not None:
+            ckpt = osp.join(work, source, f'iter_{args.iters}.pth')
+            if not osp.isfile(ckpt):
+                parser.error(f'{name} evaluates the checkpoint of {source}: {ckpt} is missing')
+            print(f'[prompt-following] {name}: validating {ckpt}', flush=True)
+            metrics = validate(cfg, ckpt)
+            os.makedirs(work_dir, exist_ok=True)
+            atomic_write_json(saved, metrics)
+        elif args.reuse and osp.isfile(ckpt) and osp.isfile(saved):
             print(f'[prompt-following] {name}: reusing {ckpt}', flush=True)
             with open(saved) as f:
                 metrics = json.load(f)

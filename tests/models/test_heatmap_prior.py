@@ -124,6 +124,8 @@ def test_word_table_reads_the_prompts_words():
         (dict(keep_slope=0.0), 'keep_slope'),
         (dict(best_margin=-1.0), 'best_margin'),
         (dict(candidate_score=1.0), 'candidate_score'),
+        (dict(peak_window=2), 'peak_window'),
+        (dict(peak_window=0), 'peak_window'),
     ],
 )
 def test_bad_arguments_are_clear_errors(kw, match):
@@ -194,6 +196,37 @@ def test_a_suppressing_prior_is_relative_to_the_heads_best_candidate():
     wide = margin(x, text, heatmap=heatmap)
     assert torch.allclose(wide, (bias - bias[0, 1, 4, 5] + 1.0).clamp(max=0), atol=1e-5)
     assert (wide == 0).sum() > (out == 0).sum()
+
+
+def test_with_peak_windows_the_prior_moves_scores_but_not_an_objects_peak():
+    """A bias rising along x across an object would move its heatmap peak to a neighbour cell
+    (where the box is decoded from a regression trained at the centre); taken at the head's
+    peak of each 3 x 3 window, it changes the object's score and keeps its peak cell."""
+    peaks = build(suppress='below-best', loss_weight=0.0, peak_window=3)
+    assert peaks.reads_heatmap and not build().reads_heatmap
+    peaks.eval()
+    x, text = torch.randn(1, 8, 10, 12), random_text_features(1)
+    # a bias rising 0.9 logit a cell along x
+    ramp = (0.9 * torch.arange(12.0) - 10)[None, None, None, :].expand(1, 3, 10, 12)
+    heatmap = torch.full((1, 3, 10, 12), -6.0)
+    blob = torch.tensor([[-1.0, -0.5, -1.0], [-0.5, 0.0, -0.5], [-1.0, -0.5, -1.0]])
+    heatmap[0, 0, 3:6, 4:7] = blob  # one object, peak at row 4, column 5
+    out = peaks._at_peaks(ramp, heatmap)
+    assert ((heatmap + ramp)[0, 0].argmax() % 12) == 6  # the raw ramp moves the peak right
+    final = heatmap + out
+    assert final[0, 0].argmax() == 4 * 12 + 5  # taken at the peaks, it stays
+    assert out[0, 0, 4, 5] == ramp[0, 0, 4, 5]  # the object's score moves by its own bias
+    assert torch.equal(out[0, 0, 3:6, 4:7], ramp[0, 0, 4, 5].expand(3, 3))
+    # in forward: the same gather, of the suppressed bias
+    with torch.no_grad():
+        nn.init.normal_(peaks.w_place.weight, std=0.5)
+    bias = peaks(x, text, heatmap=heatmap)
+    raw = build(suppress='below-best', loss_weight=0.0)
+    raw.load_state_dict(peaks.state_dict())
+    raw.eval()
+    assert torch.equal(bias, peaks._at_peaks(raw(x, text), heatmap))
+    with pytest.raises(ValueError, match='peak_window needs'):
+        peaks(x, text)
 
 
 def test_a_prior_suppressing_below_zero_keeps_every_fitting_object():

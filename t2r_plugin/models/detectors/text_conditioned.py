@@ -283,8 +283,8 @@ class TextConditionedMixin:
         points = None
         if prior.motion_map is not None:
             points = ctx.points_per_prompt(prior.motion_points_key)
-        # the head's own heatmap only for a prior that reads its candidates
-        reads_heatmap = getattr(prior, 'candidate_logit', None) is not None
+        # the head's own heatmap only for a prior that reads it (candidates, peak windows)
+        reads_heatmap = bool(getattr(prior, 'reads_heatmap', False))
         biases = [
             prior(
                 f,

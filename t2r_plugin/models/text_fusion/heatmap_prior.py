@@ -55,6 +55,7 @@ from mmcv.cnn import ConvModule
 from mmdet3d.registry import MODELS
 from mmengine.model import BaseModule
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 from ..layers.bev_position import BEVPositionEncoder
 from ..layers.radar_motion import NUM_MOTION_CHANNELS, radar_motion_map
@@ -150,6 +151,14 @@ class PromptHeatmapPrior(BaseModule):
         best_margin (float): With ``'below-best'``, cells within this many logits of the best
             candidate keep the head's score (``min(bias - m + best_margin, 0)``): a prompt's
             further referents fit about as well as its best one.
+        peak_window (int, optional): Odd ``k``: every cell takes the output at the cell where
+            the head's own heatmap (before the prior) is highest within the ``k x k`` window
+            around it, per class. The prior then moves scores between objects but not an
+            object's peak between cells: a bias that rises across an object (a side or depth
+            term) would make a neighbour of its centre cell the peak, and the box is decoded
+            there with a regression trained at the centre (on the demo's 0.64 m head cells,
+            one cell off fails the pedestrian's and cyclist's IoU). The gradient then reaches
+            the output at those peak cells only. None: the output at every cell as it is.
         norm_cfg (dict): Norm after ``ψ``'s conv.
         act_cfg (dict): Activation after it.
         init_cfg (dict, optional): mmengine init config.
@@ -182,6 +191,7 @@ class PromptHeatmapPrior(BaseModule):
         keep_slope: float = 0.05,
         candidate_score: Optional[float] = None,
         best_margin: float = 0.0,
+        peak_window: Optional[int] = None,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
         init_cfg: Optional[dict] = None,
@@ -241,6 +251,14 @@ class PromptHeatmapPrior(BaseModule):
         if best_margin < 0:
             raise ValueError(f'PromptHeatmapPrior: best_margin must be >= 0, got {best_margin}')
         self.best_margin = float(best_margin)
+        if peak_window is not None and (
+            int(peak_window) != peak_window or peak_window < 1 or peak_window % 2 == 0
+        ):
+            raise ValueError(
+                f'PromptHeatmapPrior: peak_window must be an odd positive integer, got '
+                f'{peak_window!r}'
+            )
+        self.peak_window = None if peak_window is None else int(peak_window)
         self.candidate_logit = (
             None if candidate_score is None else math.log(candidate_score / (1 - candidate_score))
         )
@@ -318,6 +336,11 @@ class PromptHeatmapPrior(BaseModule):
             # distinct random rows: words tell prompts apart from the first step
             nn.init.normal_(self.words.weight, std=0.3)
 
+    @property
+    def reads_heatmap(self) -> bool:
+        """Whether :meth:`forward` needs the head's heatmap (candidates or peak windows)."""
+        return self.candidate_logit is not None or self.peak_window is not None
+
     def position_encoding(self, height: int, width: int, device: torch.device) -> Tensor:
         """:func:`bev_position_encoding` ``(K, H, W)`` of this module's range, cached."""
         return self.position(height, width, device)
@@ -379,7 +402,8 @@ class PromptHeatmapPrior(BaseModule):
             points (Sequence[Tensor], optional): One radar cloud ``(N_i, F)`` per map (needed
                 with ``motion_map``).
             heatmap (Tensor, optional): The head's heatmap logits ``(B, N, H, W)`` before the
-                prior (the candidates of ``suppress='below-best'``).
+                prior (the candidates of ``suppress='below-best'``, the peaks of
+                ``peak_window``).
 
         Returns:
             Tensor: ``(B, N, H, W)`` logit bias (minus its maximum over ``N, H, W`` per prompt
@@ -441,11 +465,27 @@ class PromptHeatmapPrior(BaseModule):
             bias = bias + self._quantity_bias(p, prompts, motion, h, w)
         bias = bias + self.w_bias(p)[:, :, None, None]
         if self.suppress == 'below-zero':
-            return torch.minimum(bias, self.keep_slope * bias)
-        if self.suppress == 'below-best':  # <= 0 also where a non-candidate cell has more
+            bias = torch.minimum(bias, self.keep_slope * bias)
+        elif self.suppress == 'below-best':  # <= 0 also where a non-candidate cell has more
             best = self._best_candidate(bias, heatmap)[:, None, None, None]
-            return (bias - best + self.best_margin).clamp(max=0)
+            bias = (bias - best + self.best_margin).clamp(max=0)
+        if self.peak_window is not None:
+            bias = self._at_peaks(bias, heatmap)
         return bias
+
+    def _at_peaks(self, bias: Tensor, heatmap: Optional[Tensor]) -> Tensor:
+        """``(B, N, H, W)``: each cell's ``bias`` taken at the head's peak around it."""
+        if heatmap is None or heatmap.shape != bias.shape:
+            raise ValueError(
+                f"PromptHeatmapPrior: peak_window needs the head's heatmap of the bias's "
+                f'shape {tuple(bias.shape)}, got '
+                f'{None if heatmap is None else tuple(heatmap.shape)}'
+            )
+        k = self.peak_window
+        _, peak = F.max_pool2d(
+            heatmap.detach(), k, stride=1, padding=k // 2, return_indices=True
+        )  # (B, N, H, W): flat index into H * W of the strongest cell of each window
+        return bias.flatten(2).gather(2, peak.flatten(2)).view_as(bias)
 
     def _best_candidate(self, bias: Tensor, heatmap: Optional[Tensor]) -> Tensor:
         """``(B,)``: the largest bias among the head's candidates (``'below-best'``)."""
