@@ -27,6 +27,8 @@ its own heatmap loss), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-
 other suppressing forms), ``ggf-php-peaks`` (the shipped config with the prior taken at
 the head's peak of each 3 x 3 window: ``peak_window=3``), ``ggf-php-peaks-at-test`` (the
 ``ggf-php`` checkpoint, not trained again, evaluated with ``peak_window=3``),
+``ggf-php-margin{1,2,4}-at-test`` (that checkpoint evaluated with ``test_best_margin`` 1, 2
+or 4 logits: cells within it of the prompt's best keep the head's score),
 ``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca`` (GGF replaced by HDP /
 MHCA), ``text-blind``.
 
@@ -79,6 +81,12 @@ VARIANTS = {
     'ggf-php-below-zero': dict(config='php', prior=dict(suppress='below-zero')),
     'ggf-php-peaks': dict(config='php', prior=dict(peak_window=3)),
     'ggf-php-peaks-at-test': dict(config='php', prior=dict(peak_window=3), checkpoint_of='ggf-php'),
+    **{
+        f'ggf-php-margin{m}-at-test': dict(
+            config='php', prior=dict(test_best_margin=float(m)), checkpoint_of='ggf-php'
+        )
+        for m in (1, 2, 4)
+    },
     'hdp': dict(config='ggf', stage=dict(type='HadamardFusion')),
     'mhca': dict(config='ggf', stage=dict(type='CrossAttentionFusion', num_heads=8)),
     'text-blind': dict(config='ggf', stage='text-blind'),

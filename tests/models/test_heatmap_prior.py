@@ -125,6 +125,7 @@ def test_word_table_reads_the_prompts_words():
         (dict(best_margin=-1.0), 'best_margin'),
         (dict(candidate_score=1.0), 'candidate_score'),
         (dict(peak_window=2), 'peak_window'),
+        (dict(test_best_margin=-1.0), 'test_best_margin'),
         (dict(peak_window=0), 'peak_window'),
     ],
 )
@@ -196,6 +197,22 @@ def test_a_suppressing_prior_is_relative_to_the_heads_best_candidate():
     wide = margin(x, text, heatmap=heatmap)
     assert torch.allclose(wide, (bias - bias[0, 1, 4, 5] + 1.0).clamp(max=0), atol=1e-5)
     assert (wide == 0).sum() > (out == 0).sum()
+
+
+def test_a_test_margin_keeps_near_best_cells_in_eval_mode_only():
+    prior = build(suppress='below-best', loss_weight=0.0, test_best_margin=2.0)
+    with torch.no_grad():
+        nn.init.normal_(prior.w_place.weight, std=0.5)
+        nn.init.normal_(prior.w_place.bias, std=0.5)
+    x, text = torch.randn(1, 8, 10, 12), random_text_features(1)
+    plain = build(suppress='below-best', loss_weight=0.0)
+    plain.load_state_dict(prior.state_dict())
+    prior.train(), plain.train()
+    assert torch.equal(prior(x, text), plain(x, text))  # trained without a margin
+    prior.eval(), plain.eval()
+    below = plain(x, text)  # the bias less the prompt's best, <= 0
+    assert torch.allclose(prior(x, text), (below + 2.0).clamp(max=0))
+    assert (prior(x, text) == 0).sum() > (below == 0).sum()
 
 
 def test_with_peak_windows_the_prior_moves_scores_but_not_an_objects_peak():

@@ -151,6 +151,10 @@ class PromptHeatmapPrior(BaseModule):
         best_margin (float): With ``'below-best'``, cells within this many logits of the best
             candidate keep the head's score (``min(bias - m + best_margin, 0)``): a prompt's
             further referents fit about as well as its best one.
+        test_best_margin (float, optional): ``best_margin`` in eval mode only (None: the same
+            as in training). Trained at 0, every cell has a gradient; at inference a margin
+            keeps a prompt's further referents that fit almost as well as its best one at
+            about the head's score.
         peak_window (int, optional): Odd ``k``: every cell takes the output at the cell where
             the head's own heatmap (before the prior) is highest within the ``k x k`` window
             around it, per class. The prior then moves scores between objects but not an
@@ -191,6 +195,7 @@ class PromptHeatmapPrior(BaseModule):
         keep_slope: float = 0.05,
         candidate_score: Optional[float] = None,
         best_margin: float = 0.0,
+        test_best_margin: Optional[float] = None,
         peak_window: Optional[int] = None,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
@@ -251,6 +256,11 @@ class PromptHeatmapPrior(BaseModule):
         if best_margin < 0:
             raise ValueError(f'PromptHeatmapPrior: best_margin must be >= 0, got {best_margin}')
         self.best_margin = float(best_margin)
+        if test_best_margin is not None and test_best_margin < 0:
+            raise ValueError(
+                f'PromptHeatmapPrior: test_best_margin must be >= 0, got {test_best_margin}'
+            )
+        self.test_best_margin = None if test_best_margin is None else float(test_best_margin)
         if peak_window is not None and (
             int(peak_window) != peak_window or peak_window < 1 or peak_window % 2 == 0
         ):
@@ -468,7 +478,10 @@ class PromptHeatmapPrior(BaseModule):
             bias = torch.minimum(bias, self.keep_slope * bias)
         elif self.suppress == 'below-best':  # <= 0 also where a non-candidate cell has more
             best = self._best_candidate(bias, heatmap)[:, None, None, None]
-            bias = (bias - best + self.best_margin).clamp(max=0)
+            margin = self.best_margin
+            if not self.training and self.test_best_margin is not None:
+                margin = self.test_best_margin
+            bias = (bias - best + margin).clamp(max=0)
         if self.peak_window is not None:
             bias = self._at_peaks(bias, heatmap)
         return bias
