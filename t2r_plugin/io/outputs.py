@@ -31,6 +31,7 @@ import re
 import shutil
 import signal
 import tempfile
+import threading
 import uuid
 from typing import Any, BinaryIO, Callable, Iterator, List, Optional, Sequence, Tuple, Union
 
@@ -218,8 +219,6 @@ def signals_held() -> Iterator[None]:
     runs the handler in the main thread all the same. Elsewhere (another thread, no POSIX
     masks) the calling thread's mask is set, or the block just runs.
     """
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         mask = getattr(signal, 'pthread_sigmask', None)
         if mask is None:
@@ -388,6 +387,25 @@ def temporary_sibling(path: PathLike, what: str) -> str:
 
 
 @contextlib.contextmanager
+def staging_folder(path: PathLike, what: str) -> Iterator[str]:
+    """A new folder beside ``path`` (:func:`temporary_sibling`), deleted if the block fails.
+
+    It is made with the stopping signals held back (:func:`signals_held`), so that no
+    interruption can come between making it and knowing its name; on an error or an
+    interruption in the block it is deleted with what it holds.
+    """
+    tmp = None
+    try:
+        with signals_held():
+            tmp = temporary_sibling(path, what)
+        yield tmp
+    except BaseException:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+@contextlib.contextmanager
 def replace_dir(target: PathLike) -> Iterator[str]:
     """Build a folder elsewhere and swap it in for ``target`` as a whole.
 
@@ -400,17 +418,10 @@ def replace_dir(target: PathLike) -> Iterator[str]:
     target = osp.abspath(os.fspath(target))
     if osp.islink(target) and osp.isdir(target):
         target = osp.realpath(target)
-    tmp = None
-    try:
-        with signals_held():  # a signal between creating and naming it would leave it behind
-            tmp = temporary_sibling(target, 'new')
+    with staging_folder(target, 'new') as tmp:
         with naming_path(target):
             yield tmp
         os.chmod(tmp, replacement_mode(target, 0o777))
-    except BaseException:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-        raise
     old = None
     try:
         with signals_held():

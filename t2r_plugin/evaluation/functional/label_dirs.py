@@ -22,8 +22,7 @@ from t2r_plugin.io.outputs import (
     check_output_file,
     commit_files,
     naming_path,
-    signals_held,
-    temporary_sibling,
+    staging_folder,
 )
 
 #: The folder names of KITTI ground truth inside a sensor folder's ``training``/``testing``.
@@ -138,10 +137,7 @@ def write_label_folder(folder: str, files: Dict[str, str]) -> None:
     failing rename rolls back the others). Other files in ``folder`` stay.
     """
     os.makedirs(folder, exist_ok=True)
-    tmp = None
-    try:
-        with signals_held():  # a signal between creating and naming it would leave it behind
-            tmp = temporary_sibling(folder, 'labels')
+    with staging_folder(folder, 'labels') as tmp:  # deleted on an error or interruption
         with naming_path(folder):  # a full disk names the folder
             for name, text in files.items():
                 path = id_file_path(tmp, name, '.txt', 'label file name')
@@ -151,6 +147,4 @@ def write_label_folder(folder: str, files: Dict[str, str]) -> None:
         commit_files(
             [(osp.join(tmp, f'{name}.txt'), osp.join(folder, f'{name}.txt')) for name in files]
         )
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(tmp, ignore_errors=True)  # emptied by the renames
