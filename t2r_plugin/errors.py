@@ -67,7 +67,7 @@ INFERENCE_HINT = (
 
 
 class Interrupted(KeyboardInterrupt):
-    """A run stopped by SIGTERM or SIGHUP, raised where Ctrl-C raises KeyboardInterrupt.
+    """A run stopped by SIGINT, SIGTERM or SIGHUP (by :func:`t2r_plugin.interruption.stop`).
 
     Being a KeyboardInterrupt, it unwinds like Ctrl-C: every ``except BaseException`` /
     ``finally`` cleanup (temporary files and folders of the atomic writers) runs, and the

@@ -15,6 +15,8 @@ import sys
 import time
 from typing import IO, Iterable, Iterator, Optional, TypeVar
 
+from t2r_plugin.interruption import raise_if_stopped
+
 T = TypeVar('T')
 
 #: Least time between two redraws (s).
@@ -126,6 +128,9 @@ def track(
 ) -> Iterator[T]:
     """Yield the items of ``iterable`` while drawing a :class:`Progress` line.
 
+    Before each item it raises :class:`~t2r_plugin.errors.Interrupted` if a stop signal came
+    whose exception did not get through (:func:`~t2r_plugin.interruption.raise_if_stopped`).
+
     Args:
         iterable: The work items.
         desc: What is being done.
@@ -138,6 +143,7 @@ def track(
     bar = Progress(total, desc, stream, enabled)
     try:
         for item in iterable:
+            raise_if_stopped()  # a stop whose exception was lost ends the loop here
             yield item
             bar.update()
     finally:

@@ -16,7 +16,7 @@ import importlib
 import os
 import signal
 import sys
-from typing import Callable, List, Optional
+from typing import List, Optional
 
 from t2r_plugin import __version__
 
@@ -45,7 +45,10 @@ def main(argv: Optional[List[str]] = None) -> int:
         ``OSError`` (missing, unreadable or unwritable paths), as one line on stderr naming the
         problem and the path. ``T2R_DEBUG=1`` keeps the traceback. Stopped by SIGINT
         (Ctrl-C), SIGTERM or SIGHUP: one ``interrupted`` line and 128 + the signal number
-        (130, 143, 129), after the temporary files are removed. Run as the process's command
+        (130, 143, 129), after the temporary files are removed; also where the signal's
+        exception was lost on the way (in a weakref callback or ``__del__``): the stop is
+        recorded and honoured at the next step or output (:mod:`t2r_plugin.interruption`).
+        Run as the process's command
         (``argv`` None), it then ignores further stop signals until it exits, so that a second
         one arriving while it shuts down cannot end it with another status.
     """
@@ -55,19 +58,33 @@ def main(argv: Optional[List[str]] = None) -> int:
         parser.print_help()
         return 0
     from t2r_plugin.errors import InvalidInputError, StackMismatchError
+    from t2r_plugin.interruption import (
+        clear_stop,
+        ignore_stop_signals,
+        install_stop_handlers,
+        raise_if_stopped,
+    )
     from t2r_plugin.io.outputs import describe_os_error
 
-    restore = _stop_signals_raise()
+    clear_stop()
+    restore = install_stop_handlers()
     interrupted = False
     try:
-        return args.func(args)
-    except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM / SIGHUP (errors.Interrupted)
+        try:
+            status = args.func(args)
+        except BaseException:
+            # a stop whose exception C code turned into another one (numpy's imports raise an
+            # ImportError for it) is still a stop
+            raise_if_stopped()
+            raise
+        raise_if_stopped()  # a stop whose exception was lost on the way still stops it
+        return status
+    except KeyboardInterrupt as err:  # Ctrl-C, SIGTERM, SIGHUP (errors.Interrupted)
         interrupted = argv is None
         if interrupted:
-            # A fresh-clone `make test` saw `t2r synth` print this line and then die by SIGINT
-            # (status -2) after one signal: a further interrupt during shutdown must not
-            # change the status (a test process calling main(argv) keeps its handlers).
-            _ignore_stop_signals()
+            # as the process's command: a further stop signal during shutdown must not change
+            # the status (a caller of main(argv) keeps its handlers)
+            ignore_stop_signals()
         # the atomic writers removed their temporary files while this unwound
         signum = getattr(err, 'signum', signal.SIGINT)
         name = getattr(err, 'signame', 'SIGINT')
@@ -84,48 +101,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     finally:
         if not interrupted:
             restore()
-
-
-def _ignore_stop_signals() -> None:
-    """Ignore SIGINT, SIGTERM and SIGHUP from now on (where handlers can be set)."""
-    for name in ('SIGINT', 'SIGTERM', 'SIGHUP'):
-        signum = getattr(signal, name, None)
-        if signum is None:
-            continue
-        try:
-            signal.signal(signum, signal.SIG_IGN)
-        except ValueError:  # not the main thread
-            pass
-
-
-def _stop_signals_raise() -> Callable[[], None]:
-    """Make SIGTERM and SIGHUP raise :class:`~t2r_plugin.errors.Interrupted`.
-
-    As SIGINT raises KeyboardInterrupt, so that a stopped run cleans up; returns what restores
-    the handlers.
-
-    Outside the main thread (where handlers cannot be set) nothing changes.
-    """
-    from t2r_plugin.errors import Interrupted
-
-    def stop(signum, frame):
-        raise Interrupted(signum)
-
-    saved = {}
-    for name in ('SIGTERM', 'SIGHUP'):
-        signum = getattr(signal, name, None)
-        if signum is None:
-            continue
-        try:
-            saved[signum] = signal.signal(signum, stop)
-        except ValueError:  # not the main thread
-            pass
-
-    def restore() -> None:
-        for signum, handler in saved.items():
-            signal.signal(signum, handler)
-
-    return restore
+            clear_stop()
 
 
 def _one_line(text: str) -> str:

@@ -29,13 +29,12 @@ import os
 import os.path as osp
 import re
 import shutil
-import signal
 import tempfile
-import threading
 import uuid
 from typing import Any, BinaryIO, Callable, Iterator, List, Optional, Sequence, Tuple, Union
 
 from t2r_plugin.errors import InvalidInputError
+from t2r_plugin.interruption import raise_if_stopped, signals_held
 
 PathLike = Union[str, os.PathLike]
 
@@ -199,55 +198,6 @@ def remove_leftovers(path: PathLike) -> List[str]:
     return removed
 
 
-_STOP_SIGNALS = tuple(
-    s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, 'SIGHUP', None)) if s
-)
-
-
-@contextlib.contextmanager
-def signals_held() -> Iterator[None]:
-    """Hold back SIGINT / SIGTERM / SIGHUP for the block (delivered when it ends).
-
-    Used around the renames that swap outputs in, so that an interruption cannot leave half
-    of them, and around making a temporary file or folder until its name is kept for the
-    cleanup. In the main thread the stop signals' Python handlers are replaced by one that
-    records the signal, and the handler the signal had is called with it when the block ends
-    (SIGINT's raises ``KeyboardInterrupt``, ``t2r``'s SIGTERM / SIGHUP handler
-    :class:`~t2r_plugin.errors.Interrupted`; where a signal had its default action it is
-    raised again). A signal mask alone is not enough: a process-directed signal goes to any
-    thread that does not block it (torch's and the test runner's threads), and Python then
-    runs the handler in the main thread all the same. Elsewhere (another thread, no POSIX
-    masks) the calling thread's mask is set, or the block just runs.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        mask = getattr(signal, 'pthread_sigmask', None)
-        if mask is None:
-            yield
-            return
-        old = mask(signal.SIG_BLOCK, _STOP_SIGNALS)
-        try:
-            yield
-        finally:
-            mask(signal.SIG_SETMASK, old)
-        return
-    pending: List[int] = []
-    saved = {}
-    for signum in _STOP_SIGNALS:
-        if signal.getsignal(signum) is not None:  # None: set outside Python, left as it is
-            saved[signum] = signal.signal(signum, lambda s, frame: pending.append(s))
-    try:
-        yield
-    finally:
-        for signum, handler in saved.items():
-            signal.signal(signum, handler)
-        for signum in dict.fromkeys(pending):  # each signal once, in the order they came
-            handler = saved[signum]
-            if callable(handler):
-                handler(signum, None)
-            elif handler == signal.SIG_DFL:
-                signal.raise_signal(signum)
-
-
 # --------------------------------------------------------------------------------------------
 # several outputs, all or nothing
 
@@ -304,6 +254,7 @@ def commit_files(staged: Sequence[Tuple[str, str]]) -> None:
     done: List[Tuple[str, Optional[str]]] = []  # (target, its moved-aside old file)
     with signals_held():
         try:
+            raise_if_stopped()  # a stop whose exception was lost: nothing is renamed in
             for tmp, target in staged:
                 old = None
                 if osp.lexists(target) and not osp.isdir(target):
@@ -421,6 +372,7 @@ def replace_dir(target: PathLike) -> Iterator[str]:
     with staging_folder(target, 'new') as tmp:
         with naming_path(target):
             yield tmp
+        raise_if_stopped()  # a stop whose exception was lost: the folder is not swapped in
         os.chmod(tmp, replacement_mode(target, 0o777))
     old = None
     try:

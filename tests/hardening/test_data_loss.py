@@ -217,7 +217,7 @@ def test_signals_held_hold_a_signal_back_while_other_threads_run():
     import time
 
     from t2r_plugin.errors import Interrupted
-    from t2r_plugin.io.outputs import signals_held
+    from t2r_plugin.interruption import signals_held
 
     def stop(signum, frame):
         raise Interrupted(signum)
