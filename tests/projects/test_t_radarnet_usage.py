@@ -1,32 +1,43 @@
-"""The commands of projects/T-RadarNet/README.md's usage section, run as written.
+"""The commands of projects/T-RadarNet/README.md's usage section, run as written, with the
+paper's Radar5 config on the release layout.
 
 The shell block is read from the README and run line by line with bash, from a folder that
-holds the repository's ``projects/`` and ``configs/`` (links) and a synthetic Talk2Radar set
-written by ``t2r synth`` at ``ROOT``. Three things differ from a real run, each stated here: the
-``_minilm_`` config stands in for the paper's (the ALBERT weights cannot be downloaded here),
-the train line gets ``train_cfg.max_epochs=1`` appended to its ``--cfg-options`` (one epoch
-instead of 80), and the checkpoint is then ``epoch_1.pth``. The plugin comes from the installed
-package only (nothing of the tests is on the path), as for a user.
+holds the repository's ``projects/`` and ``configs/`` (links) and, at ``ROOT``, a synthetic
+Talk2Radar set written by ``t2r synth`` with only what the release ships (its ``prompt/``
+folders: the multi-prompt manifest is removed, one prompt per frame). Three things differ from a
+real run, each stated here: ``--cfg-options`` of the train, test and infer lines get the text
+model as a local tiny ALBERT (the paper's encoder family; ``albert/albert-base-v2`` cannot be
+downloaded here, nothing else of the model changes: the paper's 320 x 320 grid), the train
+line also ``train_cfg.max_epochs=1 train_dataloader.dataset.indices=2`` (one epoch of one
+iteration instead of 80 epochs), and the checkpoint is then ``epoch_1.pth``. The plugin comes
+from the installed package only (nothing of the tests is on the path), as for a user. The
+submission config (``-radar5-test.py``) is then run on the same checkpoint.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import pickle
 import re
 import subprocess
 from pathlib import Path
 
 import pytest
 
+from t2r_plugin.evaluation.metrics.base_vod_metric import SUBMISSION_MARKER
+from t2r_plugin.testing import text_model_options
 from tests import REPO
-from tests.training.train_setup import subprocess_env, tail, venv_bin
+from tests.training.train_setup import run_command, subprocess_env, tail, venv_bin
 
 pytestmark = pytest.mark.slow
 
 README = REPO / 'projects' / 'T-RadarNet' / 'README.md'
 PAPER = 't-radarnet_pillar016_second_dfpn_ggf_4xb4-cosine-80e_talk2radar-radar5.py'
+SUBMISSION = PAPER.replace('-radar5.py', '-radar5-test.py')
 OFFLINE = 't-radarnet_pillar016_second_dfpn_ggf_minilm_4xb4-cosine-80e_talk2radar-radar5.py'
+SENSOR = 'radar_5frames'
+WORK = 'work_dirs/t-radarnet'
 TIMEOUT_S = 900
 
 
@@ -38,16 +49,20 @@ def usage_lines() -> list:
     return [line for line in block.splitlines() if line.strip()]
 
 
-def as_run_here(line: str, root: Path) -> str:
+def as_run_here(line: str, root: Path, text_model: Path) -> str:
     """The README line with the three stated differences and ``ROOT`` set."""
-    line = line.replace(PAPER, OFFLINE).replace('epoch_80.pth', 'epoch_1.pth')
+    line = line.replace('epoch_80.pth', 'epoch_1.pth')
+    if line.startswith(('mim train ', 'mim test ', 't2r infer ')):
+        if '--cfg-options' not in line:
+            line += ' --cfg-options'
+        line += ' ' + ' '.join(text_model_options(text_model))
     if line.startswith('mim train '):
         line += ' train_cfg.max_epochs=1 train_dataloader.dataset.indices=2'
     return re.sub(r'\bROOT\b', str(root), line)
 
 
 @pytest.fixture(scope='module')
-def usage_run(tmp_path_factory):
+def usage_run(tmp_path_factory, tiny_albert):
     here = tmp_path_factory.mktemp('usage')
     for name in ('projects', 'configs'):
         (here / name).symlink_to(REPO / name)
@@ -60,9 +75,11 @@ def usage_run(tmp_path_factory):
         capture_output=True,
     )  # fmt: skip
     assert synth.returncode == 0, synth.stderr
+    (root / 'prompts.jsonl').unlink()  # the release has the prompt/ folders only
     lines = usage_lines()
     script = ['set -eu'] + [
-        f'echo "### {i} $(date +%s)"; {as_run_here(x, root)}' for i, x in enumerate(lines)
+        f'echo "### {i} $(date +%s)"; {as_run_here(x, root, tiny_albert)}'
+        for i, x in enumerate(lines)
     ]
     result = subprocess.run(
         ['bash', '-c', '\n'.join(script)],
@@ -76,7 +93,12 @@ def usage_run(tmp_path_factory):
     parts = re.split(r'^### (\d+) \d+$', result.stdout, flags=re.M)
     outputs = {int(k): v for k, v in zip(parts[1::2], parts[2::2], strict=True)}
     (here / 'usage.log').write_text(result.stdout)  # markers carry the start time of each line
-    return dict(here=here, root=root, lines=lines, result=result, out=outputs)
+    # one folder per run in $W, named by its start time: training, test, test with pictures
+    runs = sorted(p for p in (here / WORK).iterdir() if p.is_dir())
+    return dict(
+        here=here, root=root, lines=lines, result=result, out=outputs, runs=runs, env=env,
+        text_model=tiny_albert,
+    )  # fmt: skip
 
 
 def output_of(run, command: str, having: str = '') -> str:
@@ -132,3 +154,85 @@ def test_one_frame_with_own_prompts(usage_run):
     out = output_of(usage_run, 't2r infer')
     assert "'the car in front of us':" in out and "the frame's objects: " in out
     assert (usage_run['here'] / 'answer.png').is_file()
+
+
+# --- the paper's config on the release layout (what the usage run converted, trained, tested)
+
+
+def split_infos(run) -> dict:
+    infos = {}
+    for split in ('train', 'val', 'test'):
+        with open(run['root'] / SENSOR / f'talk2radar_infos_{split}.pkl', 'rb') as f:
+            infos[split] = pickle.load(f)['data_list']
+    return infos
+
+
+def logged_evaluations(folder: Path) -> list:
+    """The evaluation results in the JSON logs under ``folder``, one dict per validation / test
+    (mmengine writes each to the run's log and to its scalars file)."""
+    found = []
+    for path in sorted(folder.rglob('*.json')):
+        for line in path.read_text().splitlines():
+            record = json.loads(line) if line.startswith('{') else {}
+            if 'Talk2Radar/num_samples' in record and record not in found:
+                found.append(record)
+    return found
+
+
+def assert_tables(out: str) -> None:
+    """The metric's EAA and DCA tables and headline figures in the output."""
+    assert 'Entire annotated area (EAA)' in out, tail(out)
+    assert 'Driving corridor area (DCA)' in out, tail(out)
+    assert 'Talk2Radar/EAA/mAP_3d_R11' in out and 'Talk2Radar/DCA/mAP_3d_R11' in out
+
+
+def test_create_data_converts_the_three_splits_of_the_release(usage_run):
+    infos = split_infos(usage_run)
+    assert infos['train'] and infos['val'] and infos['test']
+    assert all(not info.get('instances') for info in infos['test'])  # labels are not public
+
+
+def test_the_paper_config_trains_with_the_local_text_model_and_validates(usage_run):
+    out = output_of(usage_run, 'mim train')
+    # the config as the runner got it (pretty_text may wrap a long path onto the next line)
+    path = re.escape(str(usage_run['text_model']))
+    assert re.search(r"model_name_or_path=\s*'" + path, out), tail(out)
+    assert 'Epoch(train)' in out and 'Epoch(val)' in out, tail(out)
+    assert_tables(out)
+    validations = logged_evaluations(usage_run['runs'][0])
+    num_val = len(split_infos(usage_run)['val'])
+    assert [r['Talk2Radar/num_samples'] for r in validations] == [num_val]
+
+
+def test_mim_test_evaluates_the_labelled_val_split(usage_run):
+    out = output_of(usage_run, 'mim test')
+    assert 'Epoch(test)' in out, tail(out)
+    assert_tables(out)
+    (validation,) = logged_evaluations(usage_run['runs'][0])
+    (test,) = logged_evaluations(usage_run['runs'][1])
+    assert test['Talk2Radar/num_samples'] == len(split_infos(usage_run)['val'])
+    gt = [k for k in test if k.endswith('_num_gt')]  # the same ground truth
+    assert gt and all(test[k] == validation[k] for k in gt)
+
+
+def test_the_submission_config_writes_one_label_file_per_test_frame(usage_run):
+    """``-radar5-test.py``: KITTI predictions of the unlabelled test split, no metrics."""
+    here = usage_run['here']
+    submission = here / 'submission'
+    config = here / 'projects' / 'T-RadarNet' / 'configs' / SUBMISSION
+    submitted = run_command(
+        [venv_bin('mim'), 'test', 'mmdet3d', str(config), '--checkpoint']
+        + [str(here / WORK / 'epoch_1.pth'), '--work-dir', str(here / 'submission_work')]
+        + ['--cfg-options', f'data_root={usage_run["root"]}/']
+        + text_model_options(usage_run['text_model'])
+        + [f'test_evaluator.submission_dir={submission}'],
+        timeout=TIMEOUT_S,
+        env=usage_run['env'],
+        cwd=here,
+    )
+    assert submitted.returncode == 0, tail(submitted.stdout)
+    assert 'format_only, no metrics' in submitted.stdout
+    files = sorted(p.name for p in submission.iterdir())
+    # one label file per test frame, and the marker that lets a later run replace the folder
+    test_frames = [info['frame_id'] for info in split_infos(usage_run)['test']]
+    assert files == sorted([SUBMISSION_MARKER] + [f'{frame}.txt' for frame in test_frames])
