@@ -33,8 +33,13 @@ def lose_a_stop(signum: int = signal.SIGINT) -> None:
 
 @pytest.fixture(autouse=True)
 def _no_stop_left():
+    """No stop recorded before or after, and SIGINT with Python's own handler meanwhile, as in a
+    command started from a terminal (a test runner started in the background has it ignored,
+    and ``t2r`` leaves an ignored SIGINT ignored)."""
     clear_stop()
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     yield
+    signal.signal(signal.SIGINT, previous)
     clear_stop()
 
 
@@ -135,3 +140,16 @@ def test_sigint_raises_the_subclass_not_keyboardinterrupt_itself():
         restore()
     assert type(err.value) is Interrupted and err.value.signame == 'SIGINT'
     assert stop_requested() == signal.SIGINT
+
+
+def test_an_ignored_sigint_stays_ignored():
+    """``nohup`` / ``cmd &`` in a script start a command with SIGINT ignored: it stays so."""
+    from t2r_plugin.interruption import install_stop_handlers
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    restore = install_stop_handlers()
+    try:
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is stop
+    finally:
+        restore()
