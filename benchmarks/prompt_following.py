@@ -25,7 +25,10 @@ the Prompt Heatmap Prior and the referent loss on frame distractors: the shipped
 the distractors), ``ggf-php-additive`` (the shipped config with the prior's additive bias and
 its own heatmap loss), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the
 other suppressing forms), ``ggf-php-peaks`` (the shipped config with the prior taken at
-the head's peak of each 3 x 3 window: ``peak_window=3``), ``ggf-php-peaks-at-test`` (the
+the head's peak of each 3 x 3 window: ``peak_window=3``), ``ggf-php-motion5`` (the shipped
+config with the radar motion map over 5 x 5 head cells, 3.2 m at the demo grid, instead of
+3 x 3: a moving-away object's 3 x 3 window around its centre holds radar points in 66 % of the
+synthetic frames, 86 % at 5 x 5), ``ggf-php-peaks-at-test`` (the
 ``ggf-php`` checkpoint, not trained again, evaluated with ``peak_window=3``),
 ``ggf-php-margin{1,2,4}-at-test`` (that checkpoint evaluated with ``test_best_margin`` 1, 2
 or 4 logits: cells within it of the prompt's best keep the head's score),
@@ -80,6 +83,14 @@ VARIANTS = {
     'ggf-php-margin2': dict(config='php', prior=dict(best_margin=2.0)),
     'ggf-php-below-zero': dict(config='php', prior=dict(suppress='below-zero')),
     'ggf-php-peaks': dict(config='php', prior=dict(peak_window=3)),
+    'ggf-php-motion5': dict(
+        config='php',
+        prior=dict(
+            motion_map=dict(
+                velocity_column=5, time_column=6, scan_period=0.077, kernel=5, velocity_scale=1.0
+            )
+        ),
+    ),
     'ggf-php-peaks-at-test': dict(config='php', prior=dict(peak_window=3), checkpoint_of='ggf-php'),
     **{
         f'ggf-php-margin{m}-at-test': dict(
