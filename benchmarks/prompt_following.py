@@ -83,14 +83,8 @@ VARIANTS = {
     'ggf-php-margin2': dict(config='php', prior=dict(best_margin=2.0)),
     'ggf-php-below-zero': dict(config='php', prior=dict(suppress='below-zero')),
     'ggf-php-peaks': dict(config='php', prior=dict(peak_window=3)),
-    'ggf-php-motion5': dict(
-        config='php',
-        prior=dict(
-            motion_map=dict(
-                velocity_column=5, time_column=6, scan_period=0.077, kernel=5, velocity_scale=1.0
-            )
-        ),
-    ),
+    # ConfigDict.update merges nested dicts: the config's other motion_map keys stay
+    'ggf-php-motion5': dict(config='php', prior=dict(motion_map=dict(kernel=5))),
     'ggf-php-peaks-at-test': dict(config='php', prior=dict(peak_window=3), checkpoint_of='ggf-php'),
     **{
         f'ggf-php-margin{m}-at-test': dict(

@@ -56,8 +56,8 @@ STOP_SIGNALS = tuple(
     s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, 'SIGHUP', None)) if s
 )
 
-# The stop signals received since the last clear_stop(), in the order they came.
-_received: List[int] = []
+# The first stop signal received since the last clear_stop(), or None.
+_first_stop: Optional[int] = None
 
 
 def stop(signum: int, frame=None) -> None:
@@ -70,19 +70,21 @@ def stop(signum: int, frame=None) -> None:
     Raises:
         Interrupted: Always.
     """
-    if signum not in _received:
-        _received.append(signum)
+    global _first_stop
+    if _first_stop is None:
+        _first_stop = signum
     raise Interrupted(signum)
 
 
 def stop_requested() -> Optional[int]:
     """The first stop signal received since :func:`clear_stop`, or None."""
-    return _received[0] if _received else None
+    return _first_stop
 
 
 def clear_stop() -> None:
     """Forget the stops received (a command starts with none)."""
-    del _received[:]
+    global _first_stop
+    _first_stop = None
 
 
 def raise_if_stopped() -> None:
@@ -91,8 +93,8 @@ def raise_if_stopped() -> None:
     Raises:
         Interrupted: For the first stop signal received since :func:`clear_stop`.
     """
-    if _received:
-        raise Interrupted(_received[0])
+    if _first_stop is not None:
+        raise Interrupted(_first_stop)
 
 
 def install_stop_handlers() -> Callable[[], None]:

@@ -72,12 +72,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         try:
             status = args.func(args)
-        except BaseException:
-            # a stop whose exception C code turned into another one (numpy's imports raise an
-            # ImportError for it) is still a stop
+        finally:
+            # a stop whose exception was lost on the way, or that C code turned into another
+            # error (numpy's imports raise an ImportError for it), still stops the command
             raise_if_stopped()
-            raise
-        raise_if_stopped()  # a stop whose exception was lost on the way still stops it
         return status
     except KeyboardInterrupt as err:  # Ctrl-C, SIGTERM, SIGHUP (errors.Interrupted)
         interrupted = argv is None
