@@ -8,7 +8,11 @@ import pytest
 import torch
 
 from t2r_plugin.datasets.synthetic import synthesize_frame
-from t2r_plugin.models.layers.radar_motion import NUM_MOTION_CHANNELS, radar_motion_map
+from t2r_plugin.models.layers.radar_motion import (
+    NUM_MOTION_CHANNELS,
+    motion_channels,
+    radar_motion_map,
+)
 
 PCR = [0, -10.0, -3, 20.0, 10.0, 2]  # 1 m cells on a 20 x 20 map
 
@@ -100,6 +104,32 @@ def test_empty_none_and_single_scan_clouds_give_zeros_not_errors():
 def test_bad_input_is_a_clear_error(cloud, kw, match):
     with pytest.raises(ValueError, match=match):
         radar_motion_map([cloud], PCR, 4, 4, **kw)
+
+
+def test_window_extremes_are_not_diluted_by_the_static_returns_around_an_object():
+    """A moving-away object's returns two cells nearer than its centre, road returns all
+    around: the window mean shrinks towards 0, the extremes keep the object's Doppler."""
+    obj = [[7.5, 0.5, 0.0, 1.0, 0.0, 4.0, 0.0], [7.6, 0.4, 0.0, 1.0, 0.0, 4.2, -1.0]]
+    # static road returns in the columns of the centre's window, one row either side
+    road = [[x + 0.5, y, -0.7, 1.0, 0.0, 0.0, 0.0] for x in range(7, 12) for y in (-0.5, 1.5)]
+    approaching = [[16.5, -6.5, 0.0, 1.0, 0.0, -3.0, 0.0]]
+    cloud = torch.tensor(obj + road + approaching)
+    plain = radar_motion_map([cloud], PCR, 20, 20, kernel=5, velocity_scale=1.0)
+    out = radar_motion_map([cloud], PCR, 20, 20, kernel=5, velocity_scale=1.0, extremes=True)
+    assert out.shape == (1, motion_channels(True), 20, 20) == (1, NUM_MOTION_CHANNELS + 3, 20, 20)
+    assert torch.equal(out[:, :NUM_MOTION_CHANNELS], plain)
+    cell = out[0, :, 10, 9]  # the object's centre, two cells beyond its returns (x 9.5, y 0.5)
+    assert cell[1] == pytest.approx(8.2 / 12, abs=1e-5)  # 12 returns, 10 of them static road
+    away, toward, magnitude = cell[NUM_MOTION_CHANNELS:].tolist()
+    assert away == pytest.approx(4.1, abs=1e-5)  # the cell of both returns: their mean
+    assert toward == 0 and magnitude == pytest.approx(4.1, abs=1e-5)
+    # the approaching return: the approaching side, 3 m/s, within its own window only
+    assert out[0, NUM_MOTION_CHANNELS + 1, 3, 16] == pytest.approx(3.0)
+    assert out[0, NUM_MOTION_CHANNELS + 1, 10, 9] == 0
+    # in units of velocity_scale as the other velocity channels
+    scaled = radar_motion_map([cloud], PCR, 20, 20, kernel=5, velocity_scale=2.0, extremes=True)
+    assert torch.allclose(scaled[0, NUM_MOTION_CHANNELS:], out[0, NUM_MOTION_CHANNELS:] / 2)
+    assert not radar_motion_map([None], PCR, 4, 4, extremes=True).any()
 
 
 def test_the_doppler_channels_tell_the_grammar_s_motion_classes_apart():

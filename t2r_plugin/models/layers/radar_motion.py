@@ -18,7 +18,13 @@ a ``kernel x kernel`` window of cells around it (an object's centre cell need no
   sight, positive away), its tangential magnitude, and its speed. Points of one scan spread
   over the object's body, so the slope is noisy for small objects; the Doppler channels are
   exact but radial;
-* whether the window holds any point.
+* whether the window holds any point;
+* with ``extremes=True``, three more: the largest per-cell mean compensated radial velocity in
+  the window on the moving-away side (``max(0, v)``), the largest on the approaching side
+  (``max(0, -v)``), and the largest per-cell mean magnitude. A window mean is diluted by the
+  static returns around an object, and a moving-away object's returns lie on its rear face and
+  its earlier positions, all nearer the sensor than its centre: a window wide enough to reach
+  them averages in more road. The window's extremes of cell means are not diluted.
 
 Velocities are divided by ``velocity_scale`` (m/s) so that the channels are about unit size.
 """
@@ -31,11 +37,18 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-__all__ = ['NUM_MOTION_CHANNELS', 'radar_motion_map']
+__all__ = ['NUM_MOTION_CHANNELS', 'motion_channels', 'radar_motion_map']
 
-#: Channels of :func:`radar_motion_map`.
+#: Channels of :func:`radar_motion_map` (without ``extremes``).
 NUM_MOTION_CHANNELS = 8
+#: Channels ``extremes=True`` adds after them.
+NUM_EXTREME_CHANNELS = 3
 _MIN_TIME_VARIANCE = 0.1  # scans²: below this a window has (about) one scan, no trail
+
+
+def motion_channels(extremes: bool = False) -> int:
+    """How many channels :func:`radar_motion_map` gives with these options."""
+    return NUM_MOTION_CHANNELS + (NUM_EXTREME_CHANNELS if extremes else 0)
 
 
 def radar_motion_map(
@@ -48,6 +61,7 @@ def radar_motion_map(
     scan_period: float = 0.077,
     kernel: int = 3,
     velocity_scale: float = 5.0,
+    extremes: bool = False,
 ) -> Tensor:
     """Per-cell Doppler and trail velocity of the radar points of every sample.
 
@@ -64,9 +78,11 @@ def radar_motion_map(
         scan_period (float): Seconds per scan (VoD's radar: about 13 Hz).
         kernel (int): Odd window size in cells.
         velocity_scale (float): Velocities are given in units of this many m/s.
+        extremes (bool): Add the window's extremes of the per-cell mean velocities (module
+            docstring).
 
     Returns:
-        Tensor: ``(B, NUM_MOTION_CHANNELS, H, W)``.
+        Tensor: ``(B, motion_channels(extremes), H, W)``.
 
     Raises:
         ValueError: A cloud without the columns, an even or non-positive kernel, or a
@@ -108,6 +124,13 @@ def radar_motion_map(
             canvas.index_add_(1, row * width + col, values)
         sums.append(canvas.view(num_sums, height, width))
     s = torch.stack(sums)  # (B, 9, H, W)
+    extreme = None
+    if extremes:
+        cell_n = s[:, 0].clamp(min=1.0)
+        cell_v = s[:, 1] / cell_n  # 0 where a cell is empty
+        cell_abs = s[:, 2] / cell_n
+        cells = torch.stack([cell_v.clamp(min=0), (-cell_v).clamp(min=0), cell_abs], 1)
+        extreme = F.max_pool2d(cells, kernel, stride=1, padding=kernel // 2) / velocity_scale
     # window sums
     s = F.avg_pool2d(s, kernel, stride=1, padding=kernel // 2, count_include_pad=True)
     s = s * (kernel * kernel)
@@ -144,4 +167,6 @@ def radar_motion_map(
         ],
         dim=1,
     )
+    if extreme is not None:
+        out = torch.cat([out, extreme], 1)
     return out
