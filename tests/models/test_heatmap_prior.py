@@ -419,6 +419,29 @@ def test_motion_map_moves_the_answer_between_approaching_and_moving_away():
         prior(x, text, prompts, [torch.zeros(3, 4), torch.zeros(3, 4)])
 
 
+def test_the_motion_map_s_extremes_are_read_by_the_prompt_and_by_the_speed_steps():
+    """``motion_map=dict(extremes=True)``: the prompt's motion coefficients read the three
+    extreme channels too, every quantity gets a step at the window's largest cell speed, and
+    every parameter gets a gradient."""
+    torch.manual_seed(0)
+    prior = build(word_buckets=64, quantity_buckets=32, motion_map=dict(kernel=5, extremes=True))
+    plain = build(word_buckets=64, quantity_buckets=32, motion_map=dict(kernel=5))
+    assert prior.num_motion == plain.num_motion + 3 == 11
+    assert prior.w_motion.out_features == 3 * 11  # per class
+    assert prior.num_quantity_features == plain.num_quantity_features + 1 == 5
+    for name, param in prior.named_parameters():
+        if 'weight' in name and not param.any():  # the zero-initialised maps, as after a step
+            nn.init.normal_(param, std=0.1)
+    cloud = torch.zeros(4, 7)
+    cloud[:, 0], cloud[:, 1], cloud[:, 5] = 20.0, 1.0, torch.tensor([4.0, 4.5, -3.0, 0.0])
+    x = torch.randn(2, 8, 8, 8)
+    bias = prior(x, random_text_features(2), ['cars faster than 3 m/s', 'cars'], [cloud, None])
+    assert bias.shape == (2, 3, 8, 8)
+    bias.square().mean().backward()
+    missing = [n for n, p in prior.named_parameters() if p.grad is None or not p.grad.any()]
+    assert not missing, missing
+
+
 # ------------------------------------------------------------------ attached to a detector
 _BUILT = {}
 
@@ -544,6 +567,37 @@ def test_without_its_own_loss_the_prior_trains_through_the_heatmap_only():
     assert any(k.endswith('loss_heatmap_prior') for k in with_own)
     assert not any(k.endswith('loss_heatmap_prior') for k in without)
     assert set(with_own) - set(without) == {f'task{t}.loss_heatmap_prior' for t in range(3)}
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_the_head_s_loss_before_the_prior_trains_the_head_and_not_the_prior():
+    """``base_loss_weight``: the head's heatmap loss on its heatmap before the prior; with the
+    prior's bias zeroed it equals the head's own loss, and it sends no gradient to the prior."""
+    model, cfg, pcr = detector()
+    model.train()
+    items = _frames(cfg, pcr, ['the car on the left', 'all the cars'])
+    data = model.data_preprocessor(_batch(items), True)
+    prior = model.heatmap_prior
+    prior.base_loss_weight, own = 1.0, prior.loss_weight
+    prior.loss_weight = 0.0
+    zero = prior.register_forward_hook(lambda module, args, out: out * 0)
+    try:
+        torch.manual_seed(0)
+        zeroed = model.loss(data['inputs'], data['data_samples'])
+        zero.remove()
+        model.zero_grad()
+        losses = model.loss(data['inputs'], data['data_samples'])
+        sum(v for k, v in losses.items() if k.endswith('loss_heatmap_base')).backward()
+    finally:
+        zero.remove()
+        prior.base_loss_weight, prior.loss_weight = 0.0, own
+    for t in range(3):
+        assert torch.allclose(zeroed[f'task{t}.loss_heatmap_base'], zeroed[f'task{t}.loss_heatmap'])
+    assert not any(k.endswith('loss_heatmap_prior') for k in losses)
+    grads = [p.grad for p in prior.parameters() if p.grad is not None and p.grad.any()]
+    assert not grads
+    heads = model.pts_bbox_head.task_heads
+    assert all(h.heatmap[-1].weight.grad.abs().sum() > 0 for h in heads)
 
 
 @pytest.mark.usefixtures('mmdet3d_scope')

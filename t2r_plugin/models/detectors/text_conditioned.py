@@ -258,6 +258,7 @@ class TextConditionedMixin:
         self.heatmap_prior = MODELS.build(cfg)
         self._prior_head = head
         self._prior_biases = None
+        self._prior_bases = None
         head.register_forward_hook(self._add_heatmap_prior)
 
     def _add_heatmap_prior(self, module: nn.Module, args: tuple, output):
@@ -297,8 +298,9 @@ class TextConditionedMixin:
             ).split(self._prior_task_classes, dim=1)
             for lvl, f in enumerate(feats)
         ]
-        if self.training:  # for the prior's own loss (`_heatmap_prior_loss`)
+        if self.training:  # for the prior's own loss and the head's before it (`_prior_losses`)
             self._prior_biases = biases
+            self._prior_bases = [levels[0]['heatmap'] for levels in output]
         return type(output)(
             [dict(d, heatmap=d['heatmap'] + biases[lvl][task]) for lvl, d in enumerate(levels)]
             for task, levels in enumerate(output)
@@ -445,8 +447,8 @@ class TextConditionedMixin:
         batch_data_samples = samples
         with self.text_conditioning(batch_data_samples, inputs=batch_inputs_dict):
             losses = super().loss(batch_inputs_dict, batch_data_samples, **kwargs)
-        if self.heatmap_prior is not None and self.heatmap_prior.loss_weight > 0:
-            losses.update(self._heatmap_prior_loss(batch_data_samples))
+        if self.heatmap_prior is not None:
+            losses.update(self._prior_losses(batch_data_samples))
         if self.referent_loss_weight > 0:
             losses['loss_referents'] = self.referent_loss_weight * self._referent_loss(
                 [s.gt_instances_3d for s in batch_data_samples], distractors
@@ -489,19 +491,27 @@ class TextConditionedMixin:
             return heatmaps.sum() * 0.0
         return nn.functional.binary_cross_entropy_with_logits(torch.cat(logits), torch.cat(targets))
 
-    def _heatmap_prior_loss(self, batch_data_samples: List[Det3DDataSample]) -> dict:
-        """The prior's own heatmap loss: its bias alone, against the referents' heatmaps.
+    def _prior_losses(self, batch_data_samples: List[Det3DDataSample]) -> dict:
+        """The prior's own heatmap loss and the head's before the prior, against the referents.
 
-        The head's target heatmaps (``get_targets``: a Gaussian per referent) and its
-        heatmap loss (``loss_cls``) score ``σ(bias + init_logit)`` (clipped to [1e-4, 1 - 1e-4])
-        per task,
-        weighted by ``heatmap_prior.loss_weight``: the prior learns where the prompt's
-        referents are, a direct signal beside the one it gets through the summed heatmap.
+        The head's target heatmaps (``get_targets``: a Gaussian per referent) and its heatmap
+        loss (``loss_cls``) score, per task, ``σ(bias + init_logit)`` weighted by
+        ``heatmap_prior.loss_weight`` (``loss_heatmap_prior``: the prior learns where the
+        prompt's referents are, a direct signal beside the one it gets through the summed
+        heatmap) and the head's heatmap before the prior weighted by
+        ``heatmap_prior.base_loss_weight`` (``loss_heatmap_base``: the head stays a detector of
+        the referents on its own, as the text fusion alone trains it); probabilities clipped
+        to [1e-4, 1 - 1e-4]. Neither weight set: no loss.
         """
-        head = self._prior_head
+        prior = self.heatmap_prior
         biases, self._prior_biases = self._prior_biases, None
+        bases, self._prior_bases = self._prior_bases, None
+        weights = dict(prior=prior.loss_weight, base=getattr(prior, 'base_loss_weight', 0.0))
+        if not any(w > 0 for w in weights.values()):
+            return {}
         if biases is None:
             raise RuntimeError(f'{type(self).__name__}: the head ran no heatmap prior')
+        head = self._prior_head
         gts = [s.gt_instances_3d for s in batch_data_samples]
         pad = getattr(head, '_with_zero_velocity', None)  # 7-d VoD boxes -> CenterHead's 9-d
         if pad is not None:
@@ -509,15 +519,18 @@ class TextConditionedMixin:
         heatmaps = head.get_targets(gts)[0]
         losses = {}
         for task, target in enumerate(heatmaps):
-            num_pos = target.eq(1).float().sum().item()
-            # as mmdet3d's clip_sigmoid (without its in-place sigmoid: the bias is a view), from
-            # the head's initial logit (-2.19: probability 0.1), not 0, where the zero bias
-            # starts: 0.5 on every background cell made the first losses ~1,000 per task
-            logits = biases[0][task] + self.heatmap_prior.init_logit
-            pred = logits.sigmoid().clamp(1e-4, 1 - 1e-4)
-            losses[f'task{task}.loss_heatmap_prior'] = self.heatmap_prior.loss_weight * (
-                head.loss_cls(pred, target, avg_factor=max(num_pos, 1))
-            )
+            avg = max(target.eq(1).float().sum().item(), 1)
+            # as mmdet3d's clip_sigmoid (without its in-place sigmoid: the logits are views);
+            # the prior's own from the head's initial logit (-2.19: probability 0.1), not 0,
+            # where the zero bias starts: 0.5 on every background cell made the first losses
+            # ~1,000 per task
+            logits = dict(prior=biases[0][task] + prior.init_logit, base=bases[task])
+            for key, weight in weights.items():
+                if weight > 0:
+                    pred = logits[key].sigmoid().clamp(1e-4, 1 - 1e-4)
+                    losses[f'task{task}.loss_heatmap_{key}'] = weight * head.loss_cls(
+                        pred, target, avg_factor=avg
+                    )
         return losses
 
     def predict(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample], **kwargs):

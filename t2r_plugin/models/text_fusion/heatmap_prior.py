@@ -19,7 +19,8 @@ per-cell features, with coefficients read from the prompt::
   range, azimuth and soft steps along x and y, whose differences make side and depth bands;
 * ``ψ`` (learned, a 1x1 conv of the head's input): what the features hold of the object there;
 * ``μ`` (fixed, :func:`~t2r_plugin.models.layers.radar_motion.radar_motion_map`): the radar's
-  Doppler and scan-trail velocity around the cell ("approaching", "standing still");
+  Doppler and scan-trail velocity around the cell ("approaching", "standing still"; with
+  ``motion_map=dict(extremes=True)`` also the window's largest Doppler either way);
 * ``χ(n)``: soft steps at each length or speed ``n`` the prompt names
   (:func:`~.quantities.prompt_quantities`) of the cell's forward distance, range, Doppler and
   trail speeds, with coefficients from the quantity's context ("between 5", "and 15").
@@ -39,8 +40,9 @@ while the frozen encoder's tokens carry what a word the table never saw means. T
 fusion alone). Besides the gradient through the summed heatmap, the prior has a loss of its own
 in training (``loss_weight``): ``σ(bias)`` alone against the referents' target heatmaps, with the
 head's heatmap loss, so it learns where the prompt's referents are even while the head's own
-heatmap already fits. It is attached to a detector's head by ``heatmap_prior=dict(...)`` of
-``TextConditioned3DDetector``.
+heatmap already fits; with ``base_loss_weight`` the head's heatmap before the prior has that
+loss too, so the head stays a detector of the referents on its own. It is attached to a
+detector's head by ``heatmap_prior=dict(...)`` of ``TextConditioned3DDetector``.
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from ..layers.bev_position import BEVPositionEncoder
-from ..layers.radar_motion import NUM_MOTION_CHANNELS, radar_motion_map
+from ..layers.radar_motion import NUM_MOTION_CHANNELS, motion_channels, radar_motion_map
 from ..text_encoders import TextFeatures
 from .quantities import prompt_quantities
 
@@ -127,6 +129,12 @@ class PromptHeatmapPrior(BaseModule):
             (``σ(bias + init_logit)`` against the referents' heatmaps, with the head's heatmap
             loss; computed by ``TextConditioned3DDetector``); 0 trains it only through the
             summed heatmap.
+        base_loss_weight (float): Weight of the head's heatmap loss on its heatmap *before* the
+            prior, against the referents (computed by ``TextConditioned3DDetector`` beside the
+            head's loss on the sum): the head stays a detector of the prompt's referents on its
+            own, as its text fusion alone trains it, and the prior learns what it adds. Without
+            it the head may leave the class to the prior too (a below-best prior trained so,
+            its bias set to 0, left a class contrast of 0.00). 0: off.
         init_logit (float): The logit its own loss adds to the bias (CenterPoint's heatmap
             init, -2.19: probability 0.1 where the bias is zero).
         suppress (str, optional): Make the prior lower the answer where the prompt's place,
@@ -190,6 +198,7 @@ class PromptHeatmapPrior(BaseModule):
         motion_map: Optional[dict] = None,
         shared_coefficients: bool = False,
         loss_weight: float = 1.0,
+        base_loss_weight: float = 0.0,
         init_logit: float = -2.19,
         suppress: Optional[str] = None,
         keep_slope: float = 0.05,
@@ -215,8 +224,11 @@ class PromptHeatmapPrior(BaseModule):
                 f'PromptHeatmapPrior: max_quantities must be >= 1 and the softnesses positive, '
                 f'got {max_quantities}, {length_softness}, {speed_softness}'
             )
-        if loss_weight < 0:
-            raise ValueError(f'PromptHeatmapPrior: loss_weight must be >= 0, got {loss_weight}')
+        if loss_weight < 0 or base_loss_weight < 0:
+            raise ValueError(
+                f'PromptHeatmapPrior: loss_weight and base_loss_weight must be >= 0, got '
+                f'{loss_weight} and {base_loss_weight}'
+            )
         if candidate_score is not None and not 0 < candidate_score < 1:
             raise ValueError(
                 f'PromptHeatmapPrior: candidate_score must be in (0, 1), got {candidate_score}'
@@ -250,6 +262,7 @@ class PromptHeatmapPrior(BaseModule):
         self.x_step = x_step
         self.y_step = y_step
         self.loss_weight = float(loss_weight)
+        self.base_loss_weight = float(base_loss_weight)
         self.init_logit = float(init_logit)
         self.suppress = suppress
         self.keep_slope = float(keep_slope)
@@ -291,14 +304,18 @@ class PromptHeatmapPrior(BaseModule):
             self.motion_points_key = self.motion_map.pop('points_key', 'points')
             # fail at build time on a bad option, not at the first batch
             radar_motion_map([None], pcr, 1, 1, **self.motion_map)
-            self.w_motion = nn.Linear(token_channels, num_coef * NUM_MOTION_CHANNELS)
+            self.num_motion = motion_channels(bool(self.motion_map.get('extremes', False)))
+            self.w_motion = nn.Linear(token_channels, num_coef * self.num_motion)
         self.quantity_buckets = quantity_buckets
         self.max_quantities = max_quantities
         self.length_softness = float(length_softness)
         self.speed_softness = float(speed_softness)
         # per quantity: steps of forward distance and range; with the motion map also of the
-        # mean Doppler magnitude and the trail speed
-        self.num_quantity_features = 2 + (2 if self.motion_map is not None else 0)
+        # mean Doppler magnitude and the trail speed (and with its extremes of the largest
+        # cell's mean magnitude)
+        self.num_quantity_features = 2
+        if self.motion_map is not None:
+            self.num_quantity_features += 2 + (self.num_motion > NUM_MOTION_CHANNELS)
         if quantity_buckets:
             self.quantity_context = nn.EmbeddingBag(quantity_buckets, token_channels, mode='sum')
             self.w_quantity = nn.Linear(token_channels, num_coef * self.num_quantity_features)
@@ -306,7 +323,7 @@ class PromptHeatmapPrior(BaseModule):
             # each word's own coefficients of the place (and motion) maps: a word's rows get a
             # gradient only from the prompts that hold it, so "left" learns from every "left"
             # prompt undisturbed by the others (the dense maps below are shared by all words)
-            num_motion = NUM_MOTION_CHANNELS if self.motion_map is not None else 0
+            num_motion = self.num_motion if self.motion_map is not None else 0
             num_direct = self.num_position + num_motion
             self.word_coefficients = nn.EmbeddingBag(
                 word_buckets, num_coef * num_direct, mode='sum'
@@ -465,12 +482,10 @@ class PromptHeatmapPrior(BaseModule):
                 )
             motion = radar_motion_map(points, self.point_cloud_range, h, w, **self.motion_map)
             motion = motion.to(device=x.device, dtype=x.dtype)  # (B, M, H, W)
-            coef = self.w_motion(p).view(b, self.num_coef, NUM_MOTION_CHANNELS)
+            coef = self.w_motion(p).view(b, self.num_coef, self.num_motion)
             if direct is not None:
-                coef = coef + direct[:, :, self.num_position :] * math.sqrt(NUM_MOTION_CHANNELS)
-            bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, motion) / math.sqrt(
-                NUM_MOTION_CHANNELS
-            )
+                coef = coef + direct[:, :, self.num_position :] * math.sqrt(self.num_motion)
+            bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, motion) / math.sqrt(self.num_motion)
         if self.quantity_buckets:
             bias = bias + self._quantity_bias(p, prompts, motion, h, w)
         bias = bias + self.w_bias(p)[:, :, None, None]
@@ -571,6 +586,10 @@ class PromptHeatmapPrior(BaseModule):
             # mean Doppler magnitude and trail speed (channels of radar_motion_map)
             steps.append(torch.sigmoid((m[:, 3] - value) / self.speed_softness))
             steps.append(torch.sigmoid((m[:, 6] - value) / self.speed_softness))
+            if m.shape[1] > NUM_MOTION_CHANNELS:  # the window's largest cell mean magnitude
+                steps.append(
+                    torch.sigmoid((m[:, NUM_MOTION_CHANNELS + 2] - value) / self.speed_softness)
+                )
         feats = torch.stack(
             [s.expand(len(rows), height, width) for s in steps], dim=1
         )  # (Q, F, H, W)
