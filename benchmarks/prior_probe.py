@@ -268,6 +268,13 @@ def main() -> None:
     parser.add_argument('--lr', type=float, default=2e-3)
     parser.add_argument('--seed', type=int, default=0, help="the run's data seed")
     parser.add_argument(
+        '--repeats',
+        type=int,
+        default=1,
+        help='train each variant this many times (init seeds seed, seed + 1, ...); the table '
+        'gives the mean, the JSON every repeat',
+    )
+    parser.add_argument(
         '--prior',
         action='append',
         default=[],
@@ -295,17 +302,28 @@ def main() -> None:
         for item in args.prior:
             name, _, options = item.partition('=')
             priors[name] = json.loads(options or '{}')
+    if args.repeats < 1:
+        raise SystemExit(f'--repeats must be at least 1, got {args.repeats}')
     rows = {'heatmap alone': proxy_contrasts(cache)}
+    repeats: Dict[str, list] = {}
     seconds = {}
     for name, options in priors.items():
         t1 = time.time()
-        prior = train_prior(cache, options, args.steps, args.lr, args.seed)
-        seconds[name] = time.time() - t1
-        rows[name] = proxy_contrasts(cache, prior)
+        repeats[name] = [
+            proxy_contrasts(cache, train_prior(cache, options, args.steps, args.lr, args.seed + r))
+            for r in range(args.repeats)
+        ]
+        seconds[name] = (time.time() - t1) / args.repeats
+        rows[name] = {
+            wording: {
+                a: float(np.mean([res[wording][a] for res in repeats[name]])) for a in ATTRIBUTES
+            }
+            for wording in ('grammar', 'paraphrase')
+        }
     print(
         f'Heatmap-prior probe on {args.run}: {cache["train"]["x"].shape[0]} training prompts, '
-        f'{len(cache["cf"]["meta"])} counterfactual prompts, {args.steps} steps; contrast '
-        f'grammar / paraphrase (0 text-blind, 1 perfect)'
+        f'{len(cache["cf"]["meta"])} counterfactual prompts, {args.steps} steps, mean of '
+        f'{args.repeats} repeat(s); contrast grammar / paraphrase (0 text-blind, 1 perfect)'
     )
     print(f'{"":26}' + ''.join(f'{a:>15}' for a in ATTRIBUTES))
     for name, res in rows.items():
@@ -315,9 +333,18 @@ def main() -> None:
         print(f'{name[:26]:26}{cells}')
     result = dict(
         machine=machine_info('cpu'),
-        settings=dict(run=args.run, steps=args.steps, lr=args.lr, val_frames=args.val_frames),
+        settings=dict(
+            run=args.run,
+            steps=args.steps,
+            lr=args.lr,
+            # of the cache (a cache read from --cache keeps the counts it was built with)
+            val_frames=len(cache['cf']['objects']),
+            train_prompts=int(cache['train']['x'].shape[0]),
+            repeats=args.repeats,
+        ),
         priors=priors,
         contrasts=rows,
+        repeats=repeats,
         train_seconds=seconds,
         total_seconds=time.time() - t0,
     )
