@@ -21,17 +21,18 @@ Variants: ``ggf`` (the demo-size T-RadarNet, the paper's GGF), ``pgf`` (the same
 ``PlaceGatedFusion``: the shipped ``configs/demo/*_pgf_*`` config), ``pgf-grouped`` (PGF trained
 with ``FrameGroupedSampler``: the prompts of a frame one after another), ``ggf-php`` (GGF plus
 the Prompt Heatmap Prior and the referent loss on frame distractors: the shipped
-``configs/demo/*_ggf-php_*``), ``ggf-php-no-referents`` (the same without the referent loss and
-the distractors), ``ggf-php-additive`` (the shipped config with the prior's additive bias and
-its own heatmap loss), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the
-other suppressing forms), ``ggf-php-peaks`` (the shipped config with the prior taken at
-the head's peak of each 3 x 3 window: ``peak_window=3``), ``ggf-php-motion5`` (the shipped
-config with the radar motion map over 5 x 5 head cells, 3.2 m at the demo grid, instead of
-3 x 3: a moving-away object's 3 x 3 window around its centre holds radar points in 66 % of the
-synthetic frames, 86 % at 5 x 5), ``ggf-php-peaks-at-test`` (the
-``ggf-php`` checkpoint, not trained again, evaluated with ``peak_window=3``),
+``configs/demo/*_ggf-php_*``, its radar motion map over 7 x 7 head cells with the window's
+extremes and the head's heatmap loss before the prior), ``ggf-php-motion3`` (the same with a
+3 x 3 motion window without extremes), ``ggf-php-no-base-loss`` (the same without the head's loss
+before the prior), ``ggf-php-previous`` (the previous shipped form: 3 x 3, no loss before the
+prior) and, each measured against that previous form: ``ggf-php-no-referents`` (without the
+referent loss and the distractors), ``ggf-php-additive`` (the prior's additive bias and its own
+heatmap loss), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the other
+suppressing forms), ``ggf-php-peaks`` (the prior taken at the head's peak of each 3 x 3 window:
+``peak_window=3``), ``ggf-php-motion5`` (the motion map over 5 x 5 cells), ``ggf-php-peaks-at-test``
+(the ``ggf-php-previous`` checkpoint, not trained again, evaluated with ``peak_window=3``),
 ``ggf-php-margin{1,2,4}-at-test`` (that checkpoint evaluated with ``test_best_margin`` 1, 2
-or 4 logits: cells within it of the prompt's best keep the head's score),
+or 4 logits: cells within it of the prompt's best keep the head's score);
 ``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca`` (GGF replaced by HDP /
 MHCA), ``text-blind``.
 
@@ -66,6 +67,19 @@ from common import (  # noqa: E402
     write_json,
 )
 
+
+def _previous(motion: Optional[dict] = None, **prior) -> dict:
+    """PromptHeatmapPrior options of the shipped prior before this round (a 3 x 3 motion window
+    without its extremes, no head loss before the prior), then ``motion`` and ``prior``: the
+    variants measured against it keep it, so their kept runs rebuild."""
+    # ConfigDict.update merges nested dicts: the config's other motion_map keys stay
+    return dict(
+        base_loss_weight=0.0,
+        motion_map={**dict(kernel=3, extremes=False), **(motion or {})},
+        **prior,
+    )
+
+
 #: variant -> its shipped demo config (``config``: ggf, pgf or php) and what changes: the text
 #: fusion stage, ``FrameGroupedSampler`` batches (``grouped``), the referent loss on frame
 #: distractors (``referents``: True on, False off, absent as the config has it) and
@@ -77,18 +91,26 @@ VARIANTS = {
     'pgf': dict(config='pgf'),
     'pgf-grouped': dict(config='pgf', grouped=True),
     'ggf-php': dict(config='php'),
-    'ggf-php-no-referents': dict(config='php', referents=False),
-    'ggf-php-additive': dict(config='php', prior=dict(suppress=None, loss_weight=1.0)),
-    'ggf-php-candidates': dict(config='php', prior=dict(candidate_score=0.2)),
-    'ggf-php-margin2': dict(config='php', prior=dict(best_margin=2.0)),
-    'ggf-php-below-zero': dict(config='php', prior=dict(suppress='below-zero')),
-    'ggf-php-peaks': dict(config='php', prior=dict(peak_window=3)),
-    # ConfigDict.update merges nested dicts: the config's other motion_map keys stay
-    'ggf-php-motion5': dict(config='php', prior=dict(motion_map=dict(kernel=5))),
-    'ggf-php-peaks-at-test': dict(config='php', prior=dict(peak_window=3), checkpoint_of='ggf-php'),
+    # the shipped form less one of its two changes of this round
+    'ggf-php-no-base-loss': dict(config='php', prior=dict(base_loss_weight=0.0)),
+    'ggf-php-motion3': dict(config='php', prior=dict(motion_map=dict(kernel=3, extremes=False))),
+    # the previous shipped form and the variants measured against it
+    'ggf-php-previous': dict(config='php', prior=_previous()),
+    'ggf-php-no-referents': dict(config='php', prior=_previous(), referents=False),
+    'ggf-php-additive': dict(config='php', prior=_previous(suppress=None, loss_weight=1.0)),
+    'ggf-php-candidates': dict(config='php', prior=_previous(candidate_score=0.2)),
+    'ggf-php-margin2': dict(config='php', prior=_previous(best_margin=2.0)),
+    'ggf-php-below-zero': dict(config='php', prior=_previous(suppress='below-zero')),
+    'ggf-php-peaks': dict(config='php', prior=_previous(peak_window=3)),
+    'ggf-php-motion5': dict(config='php', prior=_previous(dict(kernel=5))),
+    'ggf-php-peaks-at-test': dict(
+        config='php', prior=_previous(peak_window=3), checkpoint_of='ggf-php-previous'
+    ),
     **{
         f'ggf-php-margin{m}-at-test': dict(
-            config='php', prior=dict(test_best_margin=float(m)), checkpoint_of='ggf-php'
+            config='php',
+            prior=_previous(test_best_margin=float(m)),
+            checkpoint_of='ggf-php-previous',
         )
         for m in (1, 2, 4)
     },

@@ -21,8 +21,17 @@ model = dict(
         # radar columns x, y, z, RCS, v_r, v_r_compensated, time (scans)
         # velocities in m/s (a walker's 1.4 m/s is 1.4, not 0.28): the motion coefficients need
         # not grow past what 400 Adam steps reach
+        # over 7 x 7 head cells with the window's largest per-cell Doppler either way: a
+        # moving-away object's returns lie on its rear face and earlier positions, nearer than
+        # its centre (its 3 x 3 window held radar points in 66 % of synthetic frames, 7 x 7 in
+        # 99 %), and the extremes are not diluted by the road returns a wide window takes in
         motion_map=dict(
-            velocity_column=5, time_column=6, scan_period=0.077, kernel=3, velocity_scale=1.0
+            velocity_column=5,
+            time_column=6,
+            scan_period=0.077,
+            kernel=7,
+            velocity_scale=1.0,
+            extremes=True,
         ),
         # "on the left" means the same for every class: one set of place / motion / quantity
         # coefficients for all (the content and constant terms stay per class)
@@ -32,6 +41,10 @@ model = dict(
         # (benchmarks/README.md, prompt following)
         suppress='below-best',
         loss_weight=0.0,
+        # the head's heatmap loss on its heatmap before the prior too: the head stays a detector
+        # of the referents on its own (trained through the sum only, it left the class to the
+        # prior, and a prompt's further referents lost AP)
+        base_loss_weight=1.0,
     ),
     # referents against the objects of the same frame the prompt leaves out (the frame's other
     # prompts' referents): the focal loss hardly penalises answering them (datasets/distractors.py)

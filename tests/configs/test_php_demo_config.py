@@ -22,6 +22,8 @@ def test_the_config_is_the_ggf_demo_plus_the_heatmap_prior_and_the_referent_loss
     assert prior.type == 'PromptHeatmapPrior'
     assert prior.point_cloud_range == cfg.point_cloud_range
     assert prior.suppress == 'below-best' and prior.loss_weight == 0
+    assert prior.base_loss_weight == 1.0  # the head keeps its own loss before the prior
+    assert prior.motion_map.kernel == 7 and prior.motion_map.extremes is True
     assert cfg.model.referent_loss == dict(loss_weight=1.0)
     assert cfg.train_dataloader.dataset.frame_distractors is True
     assert cfg.optim_wrapper.paramwise_cfg.custom_keys == {'heatmap_prior': dict(lr_mult=5.0)}

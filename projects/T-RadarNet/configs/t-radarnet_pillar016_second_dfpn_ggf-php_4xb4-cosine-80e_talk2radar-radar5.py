@@ -20,8 +20,18 @@ model = dict(
         word_buckets=4096,
         quantity_buckets=1024,
         # radar columns x, y, z, RCS, v_r, v_r_compensated, time (scans; VoD's radar ~13 Hz)
+        # over 13 x 13 head cells of 0.32 m (4.2 m, about the demo config's 7 x 7 cells of
+        # 0.64 m) with the window's largest per-cell Doppler either way: a moving-away object's
+        # returns lie on its rear face and earlier positions, nearer than its centre, and the
+        # extremes are not diluted by the road returns a wide window takes in (measured on the
+        # demo-size detector only: configs/demo/*_ggf-php_*, benchmarks/prompt_following.py)
         motion_map=dict(
-            velocity_column=5, time_column=6, scan_period=0.077, kernel=3, velocity_scale=1.0
+            velocity_column=5,
+            time_column=6,
+            scan_period=0.077,
+            kernel=13,
+            velocity_scale=1.0,
+            extremes=True,
         ),
         # "on the left" means the same for every class: one set of place / motion / quantity
         # coefficients for all (the content and constant terms stay per class)
@@ -30,6 +40,10 @@ model = dict(
         # never raise the background
         suppress='below-best',
         loss_weight=0.0,
+        # the head's heatmap loss on its heatmap before the prior too: the head stays a detector
+        # of the referents on its own (trained through the sum only, it left the class to the
+        # prior, and a prompt's further referents lost AP)
+        base_loss_weight=1.0,
     ),
     referent_loss=dict(loss_weight=1.0),
 )
