@@ -14,7 +14,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Dict, Hashable, List, Optional
+from typing import Callable, Dict, Hashable, List, Optional, Tuple
 
 import torch
 
@@ -124,6 +124,20 @@ SENSOR = 'radar_5frames'
 LIDAR = 'lidar'
 #: Folder (under the data root) of the radar + LiDAR infos, as the multi-sensor configs name it.
 MULTI_SENSOR_INFOS = 'lidar-radar5'
+
+
+def trained_run(run_dir: str) -> Tuple[str, str]:
+    """``(config, checkpoint)`` of a trained run folder: its one ``*.py`` and its latest
+    ``iter_N.pth`` (by N: ``iter_1000`` after ``iter_400``)."""
+    import glob
+    import re
+
+    configs = glob.glob(os.path.join(run_dir, '*.py'))
+    ckpts = glob.glob(os.path.join(run_dir, 'iter_*.pth'))
+    ckpts = [c for c in ckpts if re.fullmatch(r'iter_\d+\.pth', os.path.basename(c))]
+    if len(configs) != 1 or not ckpts:
+        raise SystemExit(f'{run_dir}: expected one config (*.py) and a checkpoint (iter_N.pth)')
+    return configs[0], max(ckpts, key=lambda c: int(os.path.basename(c)[5:-4]))
 
 
 def work_folder(work_dir: Optional[str]):

@@ -13,7 +13,6 @@ attributes the head follows by itself and which only the prior brings.
 from __future__ import annotations
 
 import argparse
-import glob
 import os.path as osp
 import sys
 import tempfile
@@ -24,23 +23,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import SENSOR, machine_info, write_json  # noqa: E402
-
-#: The prior's layers whose outputs make its bias (PromptHeatmapPrior.init_weights zeroes them).
-COEFFICIENT_LAYERS = (
-    'w_place',
-    'w_content',
-    'w_bias',
-    'w_motion',
-    'w_quantity',
-    'word_coefficients',
-    'quantity_coefficients',
-)
+from common import SENSOR, machine_info, trained_run, write_json  # noqa: E402
 
 
 def zeroed_prior_checkpoint(checkpoint: str, out: str) -> int:
     """Write ``checkpoint`` with the prior's coefficient layers zeroed to ``out``; returns how
     many tensors were zeroed (0: the checkpoint has no heatmap prior, an error)."""
+    from t2r_plugin.models.text_fusion.heatmap_prior import COEFFICIENT_LAYERS
+
     ckpt = torch.load(checkpoint, map_location='cpu', weights_only=False)  # our own run's file
     state = ckpt['state_dict']
     names = [
@@ -70,19 +60,16 @@ def main() -> None:
     parser.add_argument('--prompt-sampling', default='contrastive')
     parser.add_argument('--out', type=Path, default=None, help='results folder')
     args = parser.parse_args()
-    configs = glob.glob(osp.join(args.run, '*.py'))
-    ckpts = sorted(glob.glob(osp.join(args.run, 'iter_*.pth')))
-    if len(configs) != 1 or not ckpts:
-        raise SystemExit(f'{args.run}: expected one config (*.py) and a checkpoint (iter_*.pth)')
-    cfg = Config.fromfile(configs[0])
+    config, checkpoint = trained_run(args.run)
+    cfg = Config.fromfile(config)
     if 'heatmap_prior' not in cfg.model:
-        raise SystemExit(f'{configs[0]}: the model has no heatmap_prior')
+        raise SystemExit(f'{config}: the model has no heatmap_prior')
     t0 = time.time()
     summaries = {}
     with tempfile.TemporaryDirectory() as tmp:
         zeroed = osp.join(tmp, 'zeroed.pth')
-        count = zeroed_prior_checkpoint(ckpts[-1], zeroed)
-        for name, ckpt in (('with its prior', ckpts[-1]), ('prior zeroed', zeroed)):
+        count = zeroed_prior_checkpoint(checkpoint, zeroed)
+        for name, ckpt in (('with its prior', checkpoint), ('prior zeroed', zeroed)):
             res = evaluate_prompt_following(
                 cfg,
                 ckpt,
@@ -100,7 +87,7 @@ def main() -> None:
         dict(
             machine=machine_info('cpu'),
             settings=dict(
-                run=args.run, checkpoint=ckpts[-1], val_frames=args.val_frames, seed=args.seed
+                run=args.run, checkpoint=checkpoint, val_frames=args.val_frames, seed=args.seed
             ),
             zeroed_tensors=count,
             prompt_following=summaries,

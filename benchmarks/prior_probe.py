@@ -23,7 +23,6 @@ prior. The ``heatmap`` row is the frozen detector alone (as its own benchmark ru
 from __future__ import annotations
 
 import argparse
-import glob
 import json
 import os
 import os.path as osp
@@ -34,7 +33,7 @@ from typing import Dict, List
 import numpy as np
 import torch
 
-from common import machine_info, write_json
+from common import machine_info, trained_run, write_json
 
 #: Variants trained by default: name -> PromptHeatmapPrior options (on top of the sizes).
 DEFAULT_PRIORS = {
@@ -62,13 +61,10 @@ def build_cache(
     from t2r_plugin.evaluation.functional.prompt_following import counterfactual_prompts
 
     init_default_scope('mmdet3d')
-    configs = glob.glob(osp.join(run_dir, '*.py'))
-    ckpts = sorted(glob.glob(osp.join(run_dir, 'iter_*.pth')))
-    if len(configs) != 1 or not ckpts:
-        raise SystemExit(f'{run_dir}: expected one config (*.py) and a checkpoint (iter_*.pth)')
-    cfg = Config.fromfile(configs[0])
+    config, checkpoint = trained_run(run_dir)
+    cfg = Config.fromfile(config)
     model = MODELS.build(cfg.model)
-    load_checkpoint(model, ckpts[-1], map_location='cpu', logger='silent')
+    load_checkpoint(model, checkpoint, map_location='cpu', logger='silent')
     model.eval()
     if getattr(model, 'heatmap_prior', None) is not None:
         raise SystemExit(f'{run_dir}: the run has a heatmap prior already; give a GGF-like run')

@@ -64,10 +64,21 @@ from ..layers.radar_motion import NUM_MOTION_CHANNELS, motion_channels, radar_mo
 from ..text_encoders import TextFeatures
 from .quantities import prompt_quantities
 
-__all__ = ['PromptHeatmapPrior', 'SUPPRESS_MODES', 'hashed_word_ids']
+__all__ = ['COEFFICIENT_LAYERS', 'PromptHeatmapPrior', 'SUPPRESS_MODES', 'hashed_word_ids']
 
 #: ``suppress`` options of :class:`PromptHeatmapPrior` (None: the additive bias).
 SUPPRESS_MODES = (None, 'below-zero', 'below-best')
+#: The layers whose outputs make the bias (zero at init: the bias is 0 at every cell; with all
+#: of them zero a trained prior adds nothing, `benchmarks/prior_ablation.py`).
+COEFFICIENT_LAYERS = (
+    'w_place',
+    'w_content',
+    'w_bias',
+    'w_motion',
+    'w_quantity',
+    'word_coefficients',
+    'quantity_coefficients',
+)
 
 _WORD = re.compile(r'[a-z]+|\d+(?:\.\d+)?')
 
@@ -345,20 +356,16 @@ class PromptHeatmapPrior(BaseModule):
         )
 
     def init_weights(self) -> None:
-        """The init of mmengine, then the three coefficient maps at zero: no bias at the start."""
+        """The init of mmengine, then the coefficient maps at zero: no bias at the start."""
         super().init_weights()
-        layers = [self.w_place, self.w_content, self.w_bias]
-        if self.motion_map is not None:
-            layers.append(self.w_motion)
+        for name in COEFFICIENT_LAYERS:  # those this module has (by its options)
+            layer = getattr(self, name, None)
+            if layer is not None:
+                nn.init.zeros_(layer.weight)
+                if getattr(layer, 'bias', None) is not None:
+                    nn.init.zeros_(layer.bias)
         if self.quantity_buckets:
-            layers.append(self.w_quantity)
             nn.init.normal_(self.quantity_context.weight, std=0.3)
-            nn.init.zeros_(self.quantity_coefficients.weight)
-        if self.words is not None:
-            nn.init.zeros_(self.word_coefficients.weight)
-        for layer in layers:
-            nn.init.zeros_(layer.weight)
-            nn.init.zeros_(layer.bias)
         if self.words is not None:
             # distinct random rows: words tell prompts apart from the first step
             nn.init.normal_(self.words.weight, std=0.3)
