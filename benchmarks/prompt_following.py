@@ -23,7 +23,12 @@ with ``FrameGroupedSampler``: the prompts of a frame one after another), ``ggf-p
 the Prompt Heatmap Prior and the referent loss on frame distractors: the shipped
 ``configs/demo/*_ggf-php_*``, its radar motion map over 7 x 7 head cells with the window's
 extremes and the head's heatmap loss before the prior), ``ggf-php-motion3`` (the same with a
-3 x 3 motion window without extremes), ``ggf-php-no-base-loss`` (the same without the head's loss
+3 x 3 motion window without extremes), ``ggf-php-motion3-ext7`` (the means over 3 x 3 cells, the
+extremes over 7 x 7), ``ggf-php-best-of-candidates`` (the prompt's best bias taken over the
+head's candidates, ``candidate_score=0.2``), ``ggf-php-gate`` (``suppress='gate'``: the head's
+heatmap plus ``log σ`` of a gate trained at the referents and distractors, the prior at the
+detector's learning rate),
+``ggf-php-no-base-loss`` (the same without the head's loss
 before the prior), ``ggf-php-previous`` (the previous shipped form: 3 x 3, no loss before the
 prior) and, each measured against that previous form: ``ggf-php-no-referents`` (without the
 referent loss and the distractors), ``ggf-php-additive`` (the prior's additive bias and its own
@@ -94,6 +99,26 @@ VARIANTS = {
     # the shipped form less one of its two changes of this round
     'ggf-php-no-base-loss': dict(config='php', prior=dict(base_loss_weight=0.0)),
     'ggf-php-motion3': dict(config='php', prior=dict(motion_map=dict(kernel=3, extremes=False))),
+    # means over 3 x 3 cells, extremes over 7 x 7
+    'ggf-php-motion3-ext7': dict(
+        config='php', prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7))
+    ),
+    # the prompt's best over the head's candidates (>= 0.2 before the prior), not every cell
+    'ggf-php-best-of-candidates': dict(config='php', prior=dict(candidate_score=0.2)),
+    # a gate log σ(z) on the head's heatmap, z trained at the referents and distractors
+    # (at the shipped prior's 5x learning rate its logits swung by 5 between steps)
+    'ggf-php-gate': dict(
+        config='php', prior=dict(suppress='gate', gate_loss_weight=1.0), prior_lr_mult=1.0
+    ),
+    'ggf-php-gate-lr2.5': dict(
+        config='php', prior=dict(suppress='gate', gate_loss_weight=1.0), prior_lr_mult=2.5
+    ),
+    'ggf-php-gate-power2-at-test': dict(
+        config='php',
+        prior=dict(suppress='gate', gate_loss_weight=1.0, gate_power=2.0),
+        prior_lr_mult=1.0,
+        checkpoint_of='ggf-php-gate',
+    ),
     # the previous shipped form and the variants measured against it
     'ggf-php-previous': dict(config='php', prior=_previous()),
     'ggf-php-no-referents': dict(config='php', prior=_previous(), referents=False),
@@ -144,6 +169,10 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         cfg.train_dataloader.sampler = dict(type='FrameGroupedSampler', shuffle=True)
     if 'prior' in spec:
         cfg.model.heatmap_prior.update(spec['prior'])
+    if 'prior_lr_mult' in spec:
+        cfg.optim_wrapper.paramwise_cfg = dict(
+            custom_keys={'heatmap_prior': dict(lr_mult=spec['prior_lr_mult'])}
+        )
     if 'referents' in spec:
         cfg.train_dataloader.dataset.frame_distractors = spec['referents']
         cfg.model.referent_loss = dict(loss_weight=1.0) if spec['referents'] else None

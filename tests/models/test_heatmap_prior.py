@@ -127,6 +127,8 @@ def test_word_table_reads_the_prompts_words():
         (dict(peak_window=2), 'peak_window'),
         (dict(test_best_margin=-1.0), 'test_best_margin'),
         (dict(peak_window=0), 'peak_window'),
+        (dict(gate_loss_weight=1.0), "gate_loss_weight is the loss of suppress='gate'"),
+        (dict(suppress='gate', loss_weight=0.0, gate_loss_weight=-1.0), 'gate_loss_weight'),
     ],
 )
 def test_bad_arguments_are_clear_errors(kw, match):
@@ -162,6 +164,33 @@ def test_a_prior_suppressing_below_its_best_only_lowers_the_heatmap():
     suppress.zero_grad()
     suppress(x, text, prompts).backward(g)
     assert suppress.w_place.weight.grad.abs().sum() > 0
+
+
+def test_a_gating_prior_multiplies_the_head_s_probability_by_a_gate():
+    """``suppress='gate'``: ``log σ(bias + gate_init)``, never above 0, about 0 where the
+    bias is large, and each cell by its own bias (not relative to the prompt's best)."""
+    additive = build(word_buckets=64)
+    gate = build(word_buckets=64, suppress='gate', loss_weight=0.0, gate_init=3.0)
+    with torch.no_grad():
+        for layer in (additive.w_place, additive.w_content, additive.w_bias):
+            nn.init.normal_(layer.weight, std=0.5)
+            nn.init.normal_(layer.bias, std=0.5)
+    gate.load_state_dict(additive.state_dict())
+    additive.eval(), gate.eval()
+    x, text = torch.randn(2, 8, 10, 12), random_text_features(2)
+    prompts = ['the car on the left', 'the pedestrians on the right']
+    bias, out = additive(x, text, prompts), gate(x, text, prompts)
+    assert torch.allclose(out, torch.nn.functional.logsigmoid(bias + 3.0), atol=1e-6)
+    assert (out < 0).all() and out.max() > -0.05  # a cell the prompt fits keeps its score
+    # at the start (zero bias) the gate is σ(3) = 0.95 everywhere
+    fresh = build(suppress='gate', loss_weight=0.0)
+    assert torch.allclose(fresh(x, text), torch.full((2, 3, 10, 12), -0.04859), atol=1e-4)
+    # in training the output passes no gradient (the gate learns from its own loss, on the
+    # logits it keeps for the detector)
+    gate.train()
+    out = gate(x, text, prompts)
+    assert not out.requires_grad and gate.last_gate_logits.requires_grad
+    assert torch.allclose(out, torch.nn.functional.logsigmoid(gate.last_gate_logits))
 
 
 def test_a_suppressing_prior_is_relative_to_the_heads_best_candidate():

@@ -132,6 +132,23 @@ def test_window_extremes_are_not_diluted_by_the_static_returns_around_an_object(
     assert not radar_motion_map([None], PCR, 4, 4, extremes=True).any()
 
 
+def test_the_extremes_may_reach_further_than_the_means():
+    """extremes_kernel: the means over 3 x 3 cells, the extremes over 7 x 7; the object's
+    returns two cells nearer than its centre are outside the means' window and inside the
+    extremes'."""
+    cloud = torch.tensor([[7.5, 0.5, 0.0, 1.0, 0.0, 4.0, 0.0]])
+    out = radar_motion_map(
+        [cloud], PCR, 20, 20, kernel=3, velocity_scale=1.0, extremes=True, extremes_kernel=7
+    )
+    means = radar_motion_map([cloud], PCR, 20, 20, kernel=3, velocity_scale=1.0)
+    assert torch.equal(out[:, :NUM_MOTION_CHANNELS], means)
+    assert out[0, 1, 10, 9] == 0 and out[0, 0, 10, 9] == 0  # no return in the 3 x 3 window
+    assert out[0, NUM_MOTION_CHANNELS, 10, 9] == pytest.approx(4.0)  # the 7 x 7 window's
+    assert out[0, NUM_MOTION_CHANNELS, 10, 11] == 0  # four cells away: outside it
+    with pytest.raises(ValueError, match='extremes_kernel must be odd'):
+        radar_motion_map([cloud], PCR, 20, 20, extremes=True, extremes_kernel=4)
+
+
 def test_the_doppler_channels_tell_the_grammar_s_motion_classes_apart():
     """On the generator's frames: approaching objects have negative mean Doppler, moving-away
     ones positive; stationary ones none, crossing ones some (their radial share is not 0)."""

@@ -202,3 +202,53 @@ def test_a_head_without_heatmaps_is_a_clear_error():
     cfg.model.referent_loss = dict(loss_weight=1.0)
     with pytest.raises(TypeError, match='referent_loss needs a CenterPoint-style head'):
         MODELS.build(cfg.model)
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_the_prior_s_gate_is_trained_at_the_referents_and_distractors():
+    """``suppress='gate'`` with ``gate_loss_weight``: the binary cross-entropy of the gate
+    ``σ(z)`` (the prior's output is ``log σ(z)``) at the cells of the head's own targets, 1 at
+    the referent and 0 at the distractors; it trains the prior, and the losses of the sum do
+    not."""
+    cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
+    pcr = crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
+    cfg.model.referent_loss = dict(loss_weight=1.0)
+    cfg.model.heatmap_prior = dict(
+        type='PromptHeatmapPrior',
+        point_cloud_range=pcr,
+        suppress='gate',
+        loss_weight=0.0,
+        gate_loss_weight=2.0,
+    )
+    torch.manual_seed(0)
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    model.train()
+    with torch.no_grad():  # a gate that differs between cells
+        torch.nn.init.normal_(model.heatmap_prior.w_content.weight, std=0.5)
+    data = model.data_preprocessor(_batch(_frames(cfg, pcr, ['the car ahead'])), True)
+    head, outs = model.pts_bbox_head, []
+    hook = model.heatmap_prior.register_forward_hook(lambda m, a, out: outs.append(out))
+    try:
+        gt = data['data_samples'][0].gt_instances_3d
+        losses = model.loss(data['inputs'], data['data_samples'])
+    finally:
+        hook.remove()
+    log_gate = outs[0][0]  # (3, H, W)
+    assert (log_gate < 0).all()
+    referents, distractors = split_distractors(gt)
+    target = torch.cat(head.get_targets([head._with_zero_velocity(referents)])[0], 1)[0]
+    others = torch.cat(head.get_targets([head._with_zero_velocity(distractors)])[0], 1)[0]
+    cells = [(1.0, tuple(c.tolist())) for c in (target == 1).nonzero()]
+    cells += [(0.0, tuple(c.tolist())) for c in (others == 1).nonzero()]
+    assert len(cells) == 3
+    gate = torch.stack([log_gate[c] for _, c in cells]).exp()
+    want = torch.nn.functional.binary_cross_entropy(gate, torch.tensor([t for t, _ in cells]))
+    assert torch.allclose(losses['loss_prior_gate'], 2.0 * want, atol=1e-5)
+    model.zero_grad()
+    sum(v for k, v in losses.items() if k != 'loss_prior_gate').backward(retain_graph=True)
+    assert all(p.grad is None or not p.grad.any() for p in model.heatmap_prior.parameters())
+    assert model.pts_bbox_head.task_heads[0].heatmap[-1].weight.grad.abs().sum() > 0
+    losses['loss_prior_gate'].backward()
+    assert model.heatmap_prior.w_bias.weight.grad.abs().sum() > 0
+    assert model.heatmap_prior.w_content.weight.grad.abs().sum() > 0

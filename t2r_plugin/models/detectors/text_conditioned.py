@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
-from typing import Dict, Iterator, List, Optional, Sequence
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 
 import torch
 from mmdet3d.models.detectors import Base3DDetector
@@ -256,9 +256,21 @@ class TextConditionedMixin:
                 f'{sum(self._prior_task_classes)} heatmap channels over its tasks'
             )
         self.heatmap_prior = MODELS.build(cfg)
+        if getattr(self.heatmap_prior, 'gate_loss_weight', 0.0) > 0:
+            train_cfg = getattr(head, 'train_cfg', None) or {}
+            missing = [
+                k
+                for k in ('point_cloud_range', 'voxel_size', 'out_size_factor')
+                if k not in train_cfg
+            ]
+            if missing:
+                raise ValueError(
+                    f"{name}: heatmap_prior.gate_loss_weight needs the head's train_cfg {missing}"
+                )
         self._prior_head = head
         self._prior_biases = None
         self._prior_bases = None
+        self._prior_gate_logits = None
         head.register_forward_hook(self._add_heatmap_prior)
 
     def _add_heatmap_prior(self, module: nn.Module, args: tuple, output):
@@ -286,20 +298,21 @@ class TextConditionedMixin:
             points = ctx.points_per_prompt(prior.motion_points_key)
         # the head's own heatmap only for a prior that reads it (candidates, peak windows)
         reads_heatmap = bool(getattr(prior, 'reads_heatmap', False))
-        biases = [
-            prior(
-                f,
-                ctx.text,
-                ctx.prompts,
-                points,
-                torch.cat([levels[lvl]['heatmap'] for levels in output], dim=1)
-                if reads_heatmap
-                else None,
-            ).split(self._prior_task_classes, dim=1)
-            for lvl, f in enumerate(feats)
-        ]
-        if self.training:  # for the prior's own loss and the head's before it (`_prior_losses`)
+        biases, gate_logits = [], []
+        for lvl, f in enumerate(feats):
+            heatmap = None
+            if reads_heatmap:
+                heatmap = torch.cat([levels[lvl]['heatmap'] for levels in output], dim=1)
+            biases.append(
+                prior(f, ctx.text, ctx.prompts, points, heatmap).split(
+                    self._prior_task_classes, dim=1
+                )
+            )
+            gate_logits.append(getattr(prior, 'last_gate_logits', None))
+            prior.last_gate_logits = None  # no graph kept on the module (deepcopy, EMA)
+        if self.training:  # for the prior's own losses and the head's before it (`_prior_losses`)
             self._prior_biases = biases
+            self._prior_gate_logits = gate_logits[0]
             self._prior_bases = [levels[0]['heatmap'] for levels in output]
         return type(output)(
             [dict(d, heatmap=d['heatmap'] + biases[lvl][task]) for lvl, d in enumerate(levels)]
@@ -448,7 +461,7 @@ class TextConditionedMixin:
         with self.text_conditioning(batch_data_samples, inputs=batch_inputs_dict):
             losses = super().loss(batch_inputs_dict, batch_data_samples, **kwargs)
         if self.heatmap_prior is not None:
-            losses.update(self._prior_losses(batch_data_samples))
+            losses.update(self._prior_losses(batch_data_samples, distractors))
         if self.referent_loss_weight > 0:
             losses['loss_referents'] = self.referent_loss_weight * self._referent_loss(
                 [s.gt_instances_3d for s in batch_data_samples], distractors
@@ -468,31 +481,57 @@ class TextConditionedMixin:
         heatmaps, self._kept_heatmaps = self._kept_heatmaps, None
         if heatmaps is None:
             raise RuntimeError(f'{type(self).__name__}: the head ran no heatmaps to score')
-        cfg = self._referent_head.train_cfg
-        x0, y0 = float(cfg['point_cloud_range'][0]), float(cfg['point_cloud_range'][1])
-        cell_x = float(cfg['voxel_size'][0]) * cfg['out_size_factor']
-        cell_y = float(cfg['voxel_size'][1]) * cfg['out_size_factor']
-        _, channels, height, width = heatmaps.shape
-        logits, targets = [], []
+        logits, targets = self._at_object_centres(
+            heatmaps, referents, distractors, self._referent_head.train_cfg
+        )
+        if logits is None:
+            return heatmaps.sum() * 0.0
+        return nn.functional.binary_cross_entropy_with_logits(logits, targets)
+
+    @staticmethod
+    def _at_object_centres(
+        maps: Tensor, referents: list, distractors: list, train_cfg: dict
+    ) -> Tuple[Optional[Tensor], Optional[Tensor]]:
+        """The values of ``maps`` at the referents' and distractors' centre cells.
+
+        Args:
+            maps: ``(K, N, H, W)``, on the head's grid.
+            referents: Per sample the referents (``InstanceData``: ``bboxes_3d``, ``labels_3d``).
+            distractors: Per sample the distractors.
+            train_cfg: The head's ``train_cfg`` (``point_cloud_range``, ``voxel_size``,
+                ``out_size_factor``): where its grid lies.
+
+        Returns:
+            ``(M,)`` values at the cell the head's targets put each object's peak in, at its
+            class's channel (objects outside the grid left out), and ``(M,)`` targets: 1 for a
+            referent, 0 for a distractor; ``(None, None)`` if there is no object.
+        """
+        x0, y0 = float(train_cfg['point_cloud_range'][0]), float(train_cfg['point_cloud_range'][1])
+        cell_x = float(train_cfg['voxel_size'][0]) * train_cfg['out_size_factor']
+        cell_y = float(train_cfg['voxel_size'][1]) * train_cfg['out_size_factor']
+        _, channels, height, width = maps.shape
+        values, targets = [], []
         for k, groups in enumerate(zip(referents, distractors)):
             for target, gt in zip((1.0, 0.0), groups):
                 if len(gt) == 0:
                     continue
-                centre = gt.bboxes_3d.gravity_center.to(heatmaps.device)
+                centre = gt.bboxes_3d.gravity_center.to(maps.device)
                 # the cell the head's targets put the object's peak in (CenterHead.get_targets)
                 col = ((centre[:, 0] - x0) / cell_x).floor().long()
                 row = ((centre[:, 1] - y0) / cell_y).floor().long()
-                label = gt.labels_3d.to(heatmaps.device).long()
+                label = gt.labels_3d.to(maps.device).long()
                 inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
                 inside &= (label >= 0) & (label < channels)
-                logits.append(heatmaps[k, label[inside], row[inside], col[inside]])
-                targets.append(torch.full_like(logits[-1], target))
-        if not logits:
-            return heatmaps.sum() * 0.0
-        return nn.functional.binary_cross_entropy_with_logits(torch.cat(logits), torch.cat(targets))
+                values.append(maps[k, label[inside], row[inside], col[inside]])
+                targets.append(torch.full_like(values[-1], target))
+        if not values:
+            return None, None
+        return torch.cat(values), torch.cat(targets)
 
-    def _prior_losses(self, batch_data_samples: List[Det3DDataSample]) -> dict:
-        """The prior's own heatmap loss and the head's before the prior, against the referents.
+    def _prior_losses(
+        self, batch_data_samples: List[Det3DDataSample], distractors: Optional[list] = None
+    ) -> dict:
+        """The prior's own losses and the head's before the prior, against the referents.
 
         The head's target heatmaps (``get_targets``: a Gaussian per referent) and its heatmap
         loss (``loss_cls``) score, per task, ``σ(bias + init_logit)`` weighted by
@@ -501,23 +540,45 @@ class TextConditionedMixin:
         heatmap) and the head's heatmap before the prior weighted by
         ``heatmap_prior.base_loss_weight`` (``loss_heatmap_base``: the head stays a detector of
         the referents on its own, as the text fusion alone trains it); probabilities clipped
-        to [1e-4, 1 - 1e-4]. Neither weight set: no loss.
+        to [1e-4, 1 - 1e-4]. With ``suppress='gate'`` and ``gate_loss_weight``
+        (``loss_prior_gate``): the binary cross-entropy of the gate ``σ(z)`` (its output is
+        ``log σ(z)``; computed from the logits ``z``) at the referents' centre cells (1) and
+        the distractors' (0). No weight set: no loss.
+
+        Args:
+            batch_data_samples: The samples, their ground truth the referents only.
+            distractors: Per sample the distractors taken out of it (None: none).
         """
         prior = self.heatmap_prior
         biases, self._prior_biases = self._prior_biases, None
         bases, self._prior_bases = self._prior_bases, None
+        gate, self._prior_gate_logits = self._prior_gate_logits, None
         weights = dict(prior=prior.loss_weight, base=getattr(prior, 'base_loss_weight', 0.0))
-        if not any(w > 0 for w in weights.values()):
+        gate_weight = getattr(prior, 'gate_loss_weight', 0.0)
+        if not any(w > 0 for w in (*weights.values(), gate_weight)):
             return {}
         if biases is None:
             raise RuntimeError(f'{type(self).__name__}: the head ran no heatmap prior')
         head = self._prior_head
         gts = [s.gt_instances_3d for s in batch_data_samples]
+        losses = {}
+        if gate_weight > 0:
+            if gate is None:
+                raise RuntimeError(f'{type(self).__name__}: the heatmap prior ran no gate')
+            if distractors is None:
+                distractors = [gt[:0] for gt in gts]
+            logits, targets = self._at_object_centres(gate, gts, distractors, head.train_cfg)
+            if logits is None:
+                loss = gate.sum() * 0.0
+            else:
+                loss = nn.functional.binary_cross_entropy_with_logits(logits, targets)
+            losses['loss_prior_gate'] = gate_weight * loss
+        if not any(w > 0 for w in weights.values()):
+            return losses
         pad = getattr(head, '_with_zero_velocity', None)  # 7-d VoD boxes -> CenterHead's 9-d
         if pad is not None:
             gts = [pad(gt) for gt in gts]
         heatmaps = head.get_targets(gts)[0]
-        losses = {}
         for task, target in enumerate(heatmaps):
             avg = max(target.eq(1).float().sum().item(), 1)
             # as mmdet3d's clip_sigmoid (without its in-place sigmoid: the logits are views);

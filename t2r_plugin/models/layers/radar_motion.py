@@ -20,11 +20,12 @@ a ``kernel x kernel`` window of cells around it (an object's centre cell need no
   exact but radial;
 * whether the window holds any point;
 * with ``extremes=True``, three more: the largest per-cell mean compensated radial velocity in
-  the window on the moving-away side (``max(0, v)``), the largest on the approaching side
-  (``max(0, -v)``), and the largest per-cell mean magnitude. A window mean is diluted by the
-  static returns around an object, and a moving-away object's returns lie on its rear face and
-  its earlier positions, all nearer the sensor than its centre: a window wide enough to reach
-  them averages in more road. The window's extremes of cell means are not diluted.
+  the window (of ``extremes_kernel`` cells, by default ``kernel``) on the moving-away side
+  (``max(0, v)``), the largest on the approaching side (``max(0, -v)``), and the largest
+  per-cell mean magnitude. A window mean is diluted by the static returns around an object,
+  and a moving-away object's returns lie on its rear face and its earlier positions, all
+  nearer the sensor than its centre: a window wide enough to reach them averages in more
+  road. The window's extremes of cell means are not diluted.
 
 Velocities are divided by ``velocity_scale`` (m/s) so that the channels are about unit size.
 """
@@ -62,6 +63,7 @@ def radar_motion_map(
     kernel: int = 3,
     velocity_scale: float = 5.0,
     extremes: bool = False,
+    extremes_kernel: Optional[int] = None,
 ) -> Tensor:
     """Per-cell Doppler and trail velocity of the radar points of every sample.
 
@@ -80,6 +82,9 @@ def radar_motion_map(
         velocity_scale (float): Velocities are given in units of this many m/s.
         extremes (bool): Add the window's extremes of the per-cell mean velocities (module
             docstring).
+        extremes_kernel (int, optional): Odd window size in cells of the extremes (None: the
+            same as ``kernel``): the means can stay local to the cell while the extremes reach
+            an object's rear face and earlier positions.
 
     Returns:
         Tensor: ``(B, motion_channels(extremes), H, W)``.
@@ -88,8 +93,11 @@ def radar_motion_map(
         ValueError: A cloud without the columns, an even or non-positive kernel, or a
             non-positive scan period or scale.
     """
-    if kernel < 1 or kernel % 2 == 0:
-        raise ValueError(f'radar_motion_map: kernel must be odd and positive, got {kernel}')
+    if extremes_kernel is None:
+        extremes_kernel = kernel
+    for name, k in (('kernel', kernel), ('extremes_kernel', extremes_kernel)):
+        if k < 1 or k % 2 == 0:
+            raise ValueError(f'radar_motion_map: {name} must be odd and positive, got {k}')
     if scan_period <= 0 or velocity_scale <= 0:
         raise ValueError(
             f'radar_motion_map: scan_period and velocity_scale must be positive, got '
@@ -130,7 +138,8 @@ def radar_motion_map(
         cell_v = s[:, 1] / cell_n  # 0 where a cell is empty
         cell_abs = s[:, 2] / cell_n
         cells = torch.stack([cell_v.clamp(min=0), (-cell_v).clamp(min=0), cell_abs], 1)
-        extreme = F.max_pool2d(cells, kernel, stride=1, padding=kernel // 2) / velocity_scale
+        extreme = F.max_pool2d(cells, extremes_kernel, stride=1, padding=extremes_kernel // 2)
+        extreme = extreme / velocity_scale
     # window sums
     s = F.avg_pool2d(s, kernel, stride=1, padding=kernel // 2, count_include_pad=True)
     s = s * (kernel * kernel)

@@ -13,7 +13,7 @@ per-cell features, with coefficients read from the prompt::
                  (each over the square root of its number of features)
     heatmap[c] = heatmap[c] + bias[c]          (suppress='below-zero': + min(bias, keep_slope bias);
                                                 'below-best': + min(bias - m, 0), m the largest
-                                                bias of the prompt)
+                                                bias of the prompt; 'gate': + log σ(bias + g))
 
 * ``φ`` (fixed, :func:`~t2r_plugin.models.layers.bev_position.bev_position_encoding`): x, y,
   range, azimuth and soft steps along x and y, whose differences make side and depth bands;
@@ -67,7 +67,7 @@ from .quantities import prompt_quantities
 __all__ = ['COEFFICIENT_LAYERS', 'PromptHeatmapPrior', 'SUPPRESS_MODES', 'hashed_word_ids']
 
 #: ``suppress`` options of :class:`PromptHeatmapPrior` (None: the additive bias).
-SUPPRESS_MODES = (None, 'below-zero', 'below-best')
+SUPPRESS_MODES = (None, 'below-zero', 'below-best', 'gate')
 #: The layers whose outputs make the bias (zero at init: the bias is 0 at every cell; with all
 #: of them zero a trained prior adds nothing, `benchmarks/prior_ablation.py`).
 COEFFICIENT_LAYERS = (
@@ -162,8 +162,15 @@ class PromptHeatmapPrior(BaseModule):
             much less they fit. Neither saturates as a sigmoid gate does: a gate of
             ``log σ(bias + 2)`` learned the class, its "keep" side saturated, and no place at
             all, and so did ``'below-best'`` over the candidates with ``best_margin=2`` (no
-            gradient within the margin). Both need ``loss_weight=0`` (train them with the detector's
-            ``referent_loss``). None: the additive bias.
+            gradient within the margin). ``'gate'``: return ``log σ(bias + gate_init)``, the
+            head's probability times a gate in (0, 1) (for small probabilities): every object
+            the prompt fits keeps about the head's score whatever the others fit, the
+            background is never raised; trained by its own binary cross-entropy at the centre
+            cells of the prompt's referents (1) and distractors (0), ``gate_loss_weight``,
+            only: the losses of the sum do not reach it (their background term, summed over
+            every empty cell, closed the gate on the referents too). All need
+            ``loss_weight=0`` (train them with the detector's ``referent_loss``). None: the
+            additive bias.
         keep_slope (float): Slope of ``'below-zero'`` above zero (> 0: a fitting distractor
             still gets a gradient).
         candidate_score (float, optional): See ``'below-best'`` (None: every cell).
@@ -182,6 +189,15 @@ class PromptHeatmapPrior(BaseModule):
             there with a regression trained at the centre (on the demo's 0.64 m head cells,
             one cell off fails the pedestrian's and cyclist's IoU). The gradient then reaches
             the output at those peak cells only. None: the output at every cell as it is.
+        gate_init (float): With ``'gate'``, the logit added to the bias (3: at the zero bias of
+            the start the gate is 0.95, the head's answer about as it is).
+        gate_power (float): With ``'gate'``, the output is ``gate_power * log σ``: the head's
+            probability times the gate to that power (its own loss still scores ``σ``), a
+            sharper answer from the same gate.
+        gate_loss_weight (float): With ``'gate'``, the weight of the gate's own loss above
+            (computed by ``TextConditioned3DDetector`` at the centre cells of the sample's
+            referents and of the distractors ``frame_distractors`` adds); 0: trained only
+            through the sum.
         norm_cfg (dict): Norm after ``ψ``'s conv.
         act_cfg (dict): Activation after it.
         init_cfg (dict, optional): mmengine init config.
@@ -217,6 +233,9 @@ class PromptHeatmapPrior(BaseModule):
         best_margin: float = 0.0,
         test_best_margin: Optional[float] = None,
         peak_window: Optional[int] = None,
+        gate_init: float = 3.0,
+        gate_power: float = 1.0,
+        gate_loss_weight: float = 0.0,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
         init_cfg: Optional[dict] = None,
@@ -235,10 +254,15 @@ class PromptHeatmapPrior(BaseModule):
                 f'PromptHeatmapPrior: max_quantities must be >= 1 and the softnesses positive, '
                 f'got {max_quantities}, {length_softness}, {speed_softness}'
             )
-        if loss_weight < 0 or base_loss_weight < 0:
+        if min(loss_weight, base_loss_weight, gate_loss_weight) < 0:
             raise ValueError(
-                f'PromptHeatmapPrior: loss_weight and base_loss_weight must be >= 0, got '
-                f'{loss_weight} and {base_loss_weight}'
+                f'PromptHeatmapPrior: loss_weight, base_loss_weight and gate_loss_weight must '
+                f'be >= 0, got {loss_weight}, {base_loss_weight} and {gate_loss_weight}'
+            )
+        if gate_loss_weight > 0 and suppress != 'gate':
+            raise ValueError(
+                f"PromptHeatmapPrior: gate_loss_weight is the loss of suppress='gate', got "
+                f'suppress={suppress!r}'
             )
         if candidate_score is not None and not 0 < candidate_score < 1:
             raise ValueError(
@@ -274,6 +298,12 @@ class PromptHeatmapPrior(BaseModule):
         self.y_step = y_step
         self.loss_weight = float(loss_weight)
         self.base_loss_weight = float(base_loss_weight)
+        self.gate_init = float(gate_init)
+        if gate_power <= 0:
+            raise ValueError(f'PromptHeatmapPrior: gate_power must be > 0, got {gate_power}')
+        self.gate_power = float(gate_power)
+        self.gate_loss_weight = float(gate_loss_weight)
+        self.last_gate_logits: Optional[Tensor] = None  # set by forward in training ('gate')
         self.init_logit = float(init_logit)
         self.suppress = suppress
         self.keep_slope = float(keep_slope)
@@ -504,6 +534,13 @@ class PromptHeatmapPrior(BaseModule):
             if not self.training and self.test_best_margin is not None:
                 margin = self.test_best_margin
             bias = (bias - best + margin).clamp(max=0)
+        elif self.suppress == 'gate':  # log σ: the head's probability times the gate's
+            logits = bias + self.gate_init
+            # trained by its own loss only (TextConditioned3DDetector, from the logits: exact
+            # where log σ saturates): through the sum the heatmap loss's background term,
+            # summed over every empty cell, closed the gate on the referents too
+            self.last_gate_logits = logits if self.training else None
+            bias = self.gate_power * F.logsigmoid(logits.detach() if self.training else logits)
         if self.peak_window is not None:
             bias = self._at_peaks(bias, heatmap)
         return bias
