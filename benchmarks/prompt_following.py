@@ -24,12 +24,13 @@ the Prompt Heatmap Prior and the referent loss on frame distractors: the shipped
 ``configs/demo/*_ggf-php_*``, its radar motion map over 7 x 7 head cells with the window's
 extremes and the head's heatmap loss before the prior), ``ggf-php-motion3`` (the same with a
 3 x 3 motion window without extremes), ``ggf-php-motion3-ext7`` (the means over 3 x 3 cells, the
-extremes over 7 x 7), ``ggf-php-best-of-candidates`` (the prompt's best bias taken over the
-head's candidates, ``candidate_score=0.2``), ``ggf-php-gate`` (``suppress='gate'``: the head's
+extremes over 7 x 7), ``ggf-php-gate`` (``suppress='gate'``: the head's
 heatmap plus ``log σ`` of a gate trained at the referents and distractors, the prior at the
-detector's learning rate),
-``ggf-php-no-base-loss`` (the same without the head's loss
-before the prior), ``ggf-php-previous`` (the previous shipped form: 3 x 3, no loss before the
+detector's learning rate), ``ggf-php-gate-negatives`` (its loss also 0 at the head's
+answers no referent explains, ``gate_negative_score=0.1``), ``ggf-php-gate-power{2,4}-at-test``
+(the gate's checkpoint with ``gate_power`` 2 or 4), ``ggf-php-gate-lr2.5`` (the prior at 2.5x
+the learning rate), ``ggf-php-no-base-loss`` (the shipped form without the head's loss before
+the prior), ``ggf-php-previous`` (the previous shipped form: 3 x 3, no loss before the
 prior) and, each measured against that previous form: ``ggf-php-no-referents`` (without the
 referent loss and the distractors), ``ggf-php-additive`` (the prior's additive bias and its own
 heatmap loss), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the other
@@ -103,22 +104,29 @@ VARIANTS = {
     'ggf-php-motion3-ext7': dict(
         config='php', prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7))
     ),
-    # the prompt's best over the head's candidates (>= 0.2 before the prior), not every cell
-    'ggf-php-best-of-candidates': dict(config='php', prior=dict(candidate_score=0.2)),
     # a gate log σ(z) on the head's heatmap, z trained at the referents and distractors
     # (at the shipped prior's 5x learning rate its logits swung by 5 between steps)
     'ggf-php-gate': dict(
         config='php', prior=dict(suppress='gate', gate_loss_weight=1.0), prior_lr_mult=1.0
     ),
+    # the gate's loss also at the head's answers that no referent explains
+    'ggf-php-gate-negatives': dict(
+        config='php',
+        prior=dict(suppress='gate', gate_loss_weight=1.0, gate_negative_score=0.1),
+        prior_lr_mult=1.0,
+    ),
     'ggf-php-gate-lr2.5': dict(
         config='php', prior=dict(suppress='gate', gate_loss_weight=1.0), prior_lr_mult=2.5
     ),
-    'ggf-php-gate-power2-at-test': dict(
-        config='php',
-        prior=dict(suppress='gate', gate_loss_weight=1.0, gate_power=2.0),
-        prior_lr_mult=1.0,
-        checkpoint_of='ggf-php-gate',
-    ),
+    **{
+        f'ggf-php-gate-power{k}-at-test': dict(
+            config='php',
+            prior=dict(suppress='gate', gate_loss_weight=1.0, gate_power=float(k)),
+            prior_lr_mult=1.0,
+            checkpoint_of='ggf-php-gate',
+        )
+        for k in (2, 4)
+    },
     # the previous shipped form and the variants measured against it
     'ggf-php-previous': dict(config='php', prior=_previous()),
     'ggf-php-no-referents': dict(config='php', prior=_previous(), referents=False),

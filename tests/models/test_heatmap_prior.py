@@ -129,6 +129,10 @@ def test_word_table_reads_the_prompts_words():
         (dict(peak_window=0), 'peak_window'),
         (dict(gate_loss_weight=1.0), "gate_loss_weight is the loss of suppress='gate'"),
         (dict(suppress='gate', loss_weight=0.0, gate_loss_weight=-1.0), 'gate_loss_weight'),
+        (dict(suppress='gate', loss_weight=0.0), 'needs gate_loss_weight > 0'),
+        (dict(gate_negative_score=1.0), 'gate_negative_score'),
+        (dict(gate_negatives=0), 'gate_negatives'),
+        (dict(gate_power=0.0), 'gate_power'),
     ],
 )
 def test_bad_arguments_are_clear_errors(kw, match):
@@ -170,7 +174,9 @@ def test_a_gating_prior_multiplies_the_head_s_probability_by_a_gate():
     """``suppress='gate'``: ``log σ(bias + gate_init)``, never above 0, about 0 where the
     bias is large, and each cell by its own bias (not relative to the prompt's best)."""
     additive = build(word_buckets=64)
-    gate = build(word_buckets=64, suppress='gate', loss_weight=0.0, gate_init=3.0)
+    gate = build(
+        word_buckets=64, suppress='gate', loss_weight=0.0, gate_init=3.0, gate_loss_weight=1.0
+    )
     with torch.no_grad():
         for layer in (additive.w_place, additive.w_content, additive.w_bias):
             nn.init.normal_(layer.weight, std=0.5)
@@ -183,8 +189,12 @@ def test_a_gating_prior_multiplies_the_head_s_probability_by_a_gate():
     assert torch.allclose(out, torch.nn.functional.logsigmoid(bias + 3.0), atol=1e-6)
     assert (out < 0).all() and out.max() > -0.05  # a cell the prompt fits keeps its score
     # at the start (zero bias) the gate is σ(3) = 0.95 everywhere
-    fresh = build(suppress='gate', loss_weight=0.0)
+    fresh = build(suppress='gate', loss_weight=0.0, gate_loss_weight=1.0)
     assert torch.allclose(fresh(x, text), torch.full((2, 3, 10, 12), -0.04859), atol=1e-4)
+    # gate_power: the gate to that power
+    gate.gate_power = 2.0
+    assert torch.allclose(gate(x, text, prompts), 2 * out, atol=1e-6)
+    gate.gate_power = 1.0
     # in training the output passes no gradient (the gate learns from its own loss, on the
     # logits it keeps for the detector)
     gate.train()

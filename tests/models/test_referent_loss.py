@@ -252,3 +252,50 @@ def test_the_prior_s_gate_is_trained_at_the_referents_and_distractors():
     losses['loss_prior_gate'].backward()
     assert model.heatmap_prior.w_bias.weight.grad.abs().sum() > 0
     assert model.heatmap_prior.w_content.weight.grad.abs().sum() > 0
+    # with gate_negative_score the head's unexplained answers are scored 0 as well
+    model.heatmap_prior.gate_negative_score = 0.05  # the head starts at ~0.1 everywhere
+    bases, outs = [], []
+    keep = head.register_forward_hook(
+        lambda m, a, out: bases.append(torch.cat([t[0]['heatmap'] for t in out], 1))
+    )
+    hook = model.heatmap_prior.register_forward_hook(lambda m, a, out: outs.append(out))
+    try:
+        torch.manual_seed(0)
+        more = model.loss(data['inputs'], data['data_samples'])
+    finally:
+        keep.remove(), hook.remove()
+        model.heatmap_prior.gate_negative_score = None
+    logit = lambda g: torch.log(g) - torch.log1p(-g)  # noqa: E731
+    gate_logits = logit(outs[0].exp())
+    # the head's heatmap before the prior: the hooked output minus the prior's
+    hard = model._gate_hard_negatives(
+        gate_logits, bases[0] - outs[0], torch.cat([target.unsqueeze(0)], 0), 0.05, 8
+    )
+    assert 0 < len(hard) <= 8
+    at_objects = torch.stack([gate_logits[0][c] for _, c in cells])
+    want = torch.nn.functional.binary_cross_entropy_with_logits(
+        torch.cat([at_objects, hard]),
+        torch.tensor([t for t, _ in cells] + [0.0] * len(hard)),
+    )
+    assert torch.allclose(more['loss_prior_gate'], 2.0 * want, atol=1e-4)
+
+
+def test_the_gate_s_hard_negatives_are_the_head_s_answers_no_referent_explains():
+    """``gate_negative_score``: local maxima of the head's probability of at least that,
+    outside every referent's target Gaussian, the strongest first."""
+    from t2r_plugin.models.detectors.text_conditioned import TextConditionedMixin
+
+    base = torch.full((1, 2, 8, 8), -6.0)
+    base[0, 0, 2, 2] = 2.0  # a referent's peak: inside its Gaussian, not a negative
+    base[0, 0, 6, 6] = 0.0  # the head's answer no referent explains (p 0.5)
+    base[0, 1, 1, 6] = 1.0  # another class's answer (p 0.73)
+    base[0, 1, 1, 5] = 0.5  # beside it, not a local maximum
+    base[0, 1, 5, 1] = -3.0  # below the score (p 0.05)
+    targets = torch.zeros_like(base)
+    targets[0, 0, 1:4, 1:4] = 0.5
+    targets[0, 0, 2, 2] = 1.0
+    gate = torch.arange(128.0).view(1, 2, 8, 8)
+    hard = TextConditionedMixin._gate_hard_negatives(gate, base, targets, 0.1, 8)
+    assert hard.tolist() == [gate[0, 1, 1, 6].item(), gate[0, 0, 6, 6].item()]
+    one = TextConditionedMixin._gate_hard_negatives(gate, base, targets, 0.1, 1)
+    assert one.tolist() == [gate[0, 1, 1, 6].item()]

@@ -543,7 +543,8 @@ class TextConditionedMixin:
         to [1e-4, 1 - 1e-4]. With ``suppress='gate'`` and ``gate_loss_weight``
         (``loss_prior_gate``): the binary cross-entropy of the gate ``σ(z)`` (its output is
         ``log σ(z)``; computed from the logits ``z``) at the referents' centre cells (1) and
-        the distractors' (0). No weight set: no loss.
+        the distractors' (0), and with ``gate_negative_score`` at the head's own answers that
+        no referent explains (0, :meth:`_gate_hard_negatives`). No weight set: no loss.
 
         Args:
             batch_data_samples: The samples, their ground truth the referents only.
@@ -561,6 +562,11 @@ class TextConditionedMixin:
             raise RuntimeError(f'{type(self).__name__}: the head ran no heatmap prior')
         head = self._prior_head
         gts = [s.gt_instances_3d for s in batch_data_samples]
+        negative_score = getattr(prior, 'gate_negative_score', None) if gate_weight > 0 else None
+        heatmaps = None  # the head's targets, per task (K, N_task, H, W)
+        if negative_score is not None or any(w > 0 for w in weights.values()):
+            pad = getattr(head, '_with_zero_velocity', None)  # 7-d VoD boxes -> CenterHead's 9-d
+            heatmaps = head.get_targets([pad(gt) for gt in gts] if pad is not None else gts)[0]
         losses = {}
         if gate_weight > 0:
             if gate is None:
@@ -568,17 +574,26 @@ class TextConditionedMixin:
             if distractors is None:
                 distractors = [gt[:0] for gt in gts]
             logits, targets = self._at_object_centres(gate, gts, distractors, head.train_cfg)
-            if logits is None:
+            if negative_score is not None:
+                hard = self._gate_hard_negatives(
+                    gate,
+                    torch.cat(bases, 1),
+                    torch.cat(heatmaps, 1),
+                    negative_score,
+                    prior.gate_negatives,
+                )
+                if logits is None:
+                    logits, targets = hard, torch.zeros_like(hard)
+                else:
+                    logits = torch.cat([logits, hard])
+                    targets = torch.cat([targets, torch.zeros_like(hard)])
+            if logits is None or not len(logits):
                 loss = gate.sum() * 0.0
             else:
                 loss = nn.functional.binary_cross_entropy_with_logits(logits, targets)
             losses['loss_prior_gate'] = gate_weight * loss
         if not any(w > 0 for w in weights.values()):
             return losses
-        pad = getattr(head, '_with_zero_velocity', None)  # 7-d VoD boxes -> CenterHead's 9-d
-        if pad is not None:
-            gts = [pad(gt) for gt in gts]
-        heatmaps = head.get_targets(gts)[0]
         for task, target in enumerate(heatmaps):
             avg = max(target.eq(1).float().sum().item(), 1)
             # as mmdet3d's clip_sigmoid (without its in-place sigmoid: the logits are views);
@@ -593,6 +608,32 @@ class TextConditionedMixin:
                         pred, target, avg_factor=avg
                     )
         return losses
+
+    @staticmethod
+    def _gate_hard_negatives(
+        gate: Tensor, base: Tensor, targets: Tensor, min_score: float, per_sample: int
+    ) -> Tensor:
+        """The gate's logits where the head would answer and no referent is.
+
+        Args:
+            gate: ``(K, N, H, W)`` gate logits.
+            base: ``(K, N, H, W)`` the head's heatmap logits before the prior.
+            targets: ``(K, N, H, W)`` the head's target heatmaps of the referents (a Gaussian
+                each).
+            min_score: Least probability of the head's peak.
+            per_sample: At most this many, the strongest, per sample.
+
+        Returns:
+            ``(M,)`` the gate's logits at the local maxima (3 x 3) of the head's probability
+            that reach ``min_score`` outside every referent's Gaussian: the answers the prompt
+            leaves out (other classes, unnamed objects, the head's false positives).
+        """
+        prob = base.detach().sigmoid()
+        peak = prob == nn.functional.max_pool2d(prob, 3, stride=1, padding=1)
+        candidate = peak & (prob >= min_score) & (targets <= 0)
+        score = prob.masked_fill(~candidate, 0.0).flatten(1)
+        top, index = score.topk(min(per_sample, score.shape[1]), dim=1)
+        return gate.flatten(1).gather(1, index)[top > 0]
 
     def predict(self, batch_inputs_dict: dict, batch_data_samples: List[Det3DDataSample], **kwargs):
         """The stock detector's ``predict`` with the samples' prompts fused into the backbone."""

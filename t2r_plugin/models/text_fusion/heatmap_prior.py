@@ -196,8 +196,14 @@ class PromptHeatmapPrior(BaseModule):
             sharper answer from the same gate.
         gate_loss_weight (float): With ``'gate'``, the weight of the gate's own loss above
             (computed by ``TextConditioned3DDetector`` at the centre cells of the sample's
-            referents and of the distractors ``frame_distractors`` adds); 0: trained only
-            through the sum.
+            referents and of the distractors ``frame_distractors`` adds); must be > 0 with
+            ``'gate'`` (the sum's losses do not reach the gate).
+        gate_negative_score (float, optional): With ``gate_loss_weight``, the gate's loss also
+            scores 0 at the head's own answers (local maxima of its probability before the
+            prior of at least this) outside every referent's target Gaussian: other classes,
+            objects no prompt names, the head's false positives, which the frame's other
+            prompts' referents (the distractors) rarely include. None: off.
+        gate_negatives (int): At most this many such answers per prompt, the strongest.
         norm_cfg (dict): Norm after ``ψ``'s conv.
         act_cfg (dict): Activation after it.
         init_cfg (dict, optional): mmengine init config.
@@ -236,6 +242,8 @@ class PromptHeatmapPrior(BaseModule):
         gate_init: float = 3.0,
         gate_power: float = 1.0,
         gate_loss_weight: float = 0.0,
+        gate_negative_score: Optional[float] = None,
+        gate_negatives: int = 8,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
         init_cfg: Optional[dict] = None,
@@ -258,6 +266,11 @@ class PromptHeatmapPrior(BaseModule):
             raise ValueError(
                 f'PromptHeatmapPrior: loss_weight, base_loss_weight and gate_loss_weight must '
                 f'be >= 0, got {loss_weight}, {base_loss_weight} and {gate_loss_weight}'
+            )
+        if suppress == 'gate' and gate_loss_weight <= 0:
+            raise ValueError(
+                "PromptHeatmapPrior: suppress='gate' needs gate_loss_weight > 0 (the losses of "
+                'the summed heatmap do not reach the gate)'
             )
         if gate_loss_weight > 0 and suppress != 'gate':
             raise ValueError(
@@ -303,6 +316,17 @@ class PromptHeatmapPrior(BaseModule):
             raise ValueError(f'PromptHeatmapPrior: gate_power must be > 0, got {gate_power}')
         self.gate_power = float(gate_power)
         self.gate_loss_weight = float(gate_loss_weight)
+        if gate_negative_score is not None and not 0 < gate_negative_score < 1:
+            raise ValueError(
+                f'PromptHeatmapPrior: gate_negative_score must be in (0, 1), got '
+                f'{gate_negative_score}'
+            )
+        if gate_negatives < 1:
+            raise ValueError(
+                f'PromptHeatmapPrior: gate_negatives must be >= 1, got {gate_negatives}'
+            )
+        self.gate_negative_score = gate_negative_score
+        self.gate_negatives = int(gate_negatives)
         self.last_gate_logits: Optional[Tensor] = None  # set by forward in training ('gate')
         self.init_logit = float(init_logit)
         self.suppress = suppress
