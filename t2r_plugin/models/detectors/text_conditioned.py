@@ -226,16 +226,25 @@ class TextConditionedMixin:
         if not isinstance(weight, (int, float)) or weight < 0:
             raise ValueError(f'{name}: referent_loss.loss_weight must be >= 0, got {weight!r}')
         head = self._center_head('referent_loss')
+        self._check_head_grid(head, 'referent_loss')
+        self.referent_loss_weight = float(weight)
+        self._referent_head = head
+        # registered after the heatmap prior's hook: it sees the heatmaps with the prior added
+        head.register_forward_hook(self._keep_heatmaps)
+
+    def _check_head_grid(self, head: nn.Module, option: str) -> None:
+        """Raise unless the head's ``train_cfg`` says where its grid lies.
+
+        :meth:`_at_object_centres` reads it (``option``: what needs it, for the message).
+        """
         train_cfg = getattr(head, 'train_cfg', None) or {}
         missing = [
             k for k in ('point_cloud_range', 'voxel_size', 'out_size_factor') if k not in train_cfg
         ]
         if missing:
-            raise ValueError(f"{name}: referent_loss needs the head's train_cfg {missing}")
-        self.referent_loss_weight = float(weight)
-        self._referent_head = head
-        # registered after the heatmap prior's hook: it sees the heatmaps with the prior added
-        head.register_forward_hook(self._keep_heatmaps)
+            raise ValueError(
+                f"{type(self).__name__}: {option} needs the head's train_cfg {missing}"
+            )
 
     def _keep_heatmaps(self, module: nn.Module, args: tuple, output) -> None:
         """Forward hook of the head: in training, its first level's heatmaps for the loss."""
@@ -257,16 +266,7 @@ class TextConditionedMixin:
             )
         self.heatmap_prior = MODELS.build(cfg)
         if getattr(self.heatmap_prior, 'gate_loss_weight', 0.0) > 0:
-            train_cfg = getattr(head, 'train_cfg', None) or {}
-            missing = [
-                k
-                for k in ('point_cloud_range', 'voxel_size', 'out_size_factor')
-                if k not in train_cfg
-            ]
-            if missing:
-                raise ValueError(
-                    f"{name}: heatmap_prior.gate_loss_weight needs the head's train_cfg {missing}"
-                )
+            self._check_head_grid(head, 'heatmap_prior.gate_loss_weight')
         self._prior_head = head
         self._prior_biases = None
         self._prior_bases = None
@@ -298,7 +298,7 @@ class TextConditionedMixin:
             points = ctx.points_per_prompt(prior.motion_points_key)
         # the head's own heatmap only for a prior that reads it (candidates, peak windows)
         reads_heatmap = bool(getattr(prior, 'reads_heatmap', False))
-        biases, gate_logits = [], []
+        biases, gate_logits = [], None
         for lvl, f in enumerate(feats):
             heatmap = None
             if reads_heatmap:
@@ -308,11 +308,12 @@ class TextConditionedMixin:
                     self._prior_task_classes, dim=1
                 )
             )
-            gate_logits.append(getattr(prior, 'last_gate_logits', None))
+            if lvl == 0:  # the level the prior's losses score
+                gate_logits = getattr(prior, 'last_gate_logits', None)
             prior.last_gate_logits = None  # no graph kept on the module (deepcopy, EMA)
         if self.training:  # for the prior's own losses and the head's before it (`_prior_losses`)
             self._prior_biases = biases
-            self._prior_gate_logits = gate_logits[0]
+            self._prior_gate_logits = gate_logits
             self._prior_bases = [levels[0]['heatmap'] for levels in output]
         return type(output)(
             [dict(d, heatmap=d['heatmap'] + biases[lvl][task]) for lvl, d in enumerate(levels)]
