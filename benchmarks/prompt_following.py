@@ -86,6 +86,11 @@ def _previous(motion: Optional[dict] = None, **prior) -> dict:
     )
 
 
+#: lr_mult of the prior's hashed word and quantity tables (custom_keys of the optimizer)
+SPARSE_TABLES_5X = {
+    f'heatmap_prior.{name}': 5.0
+    for name in ('words', 'word_coefficients', 'quantity_context', 'quantity_coefficients')
+}
 #: variant -> its shipped demo config (``config``: ggf, pgf or php) and what changes: the text
 #: fusion stage, ``FrameGroupedSampler`` batches (``grouped``), the referent loss on frame
 #: distractors (``referents``: True on, False off, absent as the config has it) and
@@ -104,6 +109,11 @@ VARIANTS = {
     'ggf-php-motion3-ext7': dict(
         config='php', prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7))
     ),
+    # the sum's losses train the prior only; the head learns from its loss before the prior
+    'ggf-php-motion3-ext7-detach': dict(
+        config='php',
+        prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), detach_head=True),
+    ),
     # a gate log σ(z) on the head's heatmap, z trained at the referents and distractors
     # (at the shipped prior's 5x learning rate its logits swung by 5 between steps)
     'ggf-php-gate': dict(
@@ -114,6 +124,36 @@ VARIANTS = {
         config='php',
         prior=dict(suppress='gate', gate_loss_weight=1.0, gate_negative_score=0.1),
         prior_lr_mult=1.0,
+    ),
+    # the gate's loss also at every cell, weighted by the head's probability there
+    'ggf-php-gate-answers': dict(
+        config='php',
+        prior=dict(suppress='gate', gate_loss_weight=1.0, gate_answer_weight=1.0),
+        prior_lr_mult=1.0,
+    ),
+    'ggf-php-gate-answers-lr2.5': dict(
+        config='php',
+        prior=dict(suppress='gate', gate_loss_weight=1.0, gate_answer_weight=1.0),
+        prior_lr_mult=2.5,
+    ),
+    **{
+        f'ggf-php-gate-answers-power{k}-at-test': dict(
+            config='php',
+            prior=dict(
+                suppress='gate', gate_loss_weight=1.0, gate_answer_weight=1.0, gate_power=float(k)
+            ),
+            prior_lr_mult=1.0,
+            checkpoint_of='ggf-php-gate-answers',
+        )
+        for k in (2, 4)
+    },
+    # the gate at 1x, its sparse tables (word and quantity rows: each learns only from the
+    # prompts holding its word) at the shipped prior's 5x
+    'ggf-php-gate-tables5': dict(
+        config='php',
+        prior=dict(suppress='gate', gate_loss_weight=1.0),
+        prior_lr_mult=1.0,
+        lr_mults=SPARSE_TABLES_5X,
     ),
     'ggf-php-gate-lr2.5': dict(
         config='php', prior=dict(suppress='gate', gate_loss_weight=1.0), prior_lr_mult=2.5
@@ -181,6 +221,8 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         cfg.optim_wrapper.paramwise_cfg = dict(
             custom_keys={'heatmap_prior': dict(lr_mult=spec['prior_lr_mult'])}
         )
+    for key, mult in spec.get('lr_mults', {}).items():  # longer keys win (mmengine)
+        cfg.optim_wrapper.paramwise_cfg.custom_keys[key] = dict(lr_mult=mult)
     if 'referents' in spec:
         cfg.train_dataloader.dataset.frame_distractors = spec['referents']
         cfg.model.referent_loss = dict(loss_weight=1.0) if spec['referents'] else None

@@ -127,12 +127,26 @@ def test_word_table_reads_the_prompts_words():
         (dict(peak_window=2), 'peak_window'),
         (dict(test_best_margin=-1.0), 'test_best_margin'),
         (dict(peak_window=0), 'peak_window'),
-        (dict(gate_loss_weight=1.0), "gate_loss_weight is the loss of suppress='gate'"),
+        (
+            dict(gate_loss_weight=1.0),
+            "gate_loss_weight and gate_answer_weight are losses of suppress='gate'",
+        ),
         (dict(suppress='gate', loss_weight=0.0, gate_loss_weight=-1.0), 'gate_loss_weight'),
         (dict(suppress='gate', loss_weight=0.0), 'needs gate_loss_weight > 0'),
         (dict(gate_negative_score=1.0), 'gate_negative_score'),
         (dict(gate_negatives=0), 'gate_negatives'),
         (dict(gate_power=0.0), 'gate_power'),
+        (dict(loss_weight=0.0, detach_head=True), 'detach_head needs base_loss_weight > 0'),
+        (
+            dict(
+                suppress='gate',
+                loss_weight=0.0,
+                gate_loss_weight=1.0,
+                base_loss_weight=1.0,
+                detach_head=True,
+            ),
+            'detach_head needs',
+        ),
     ],
 )
 def test_bad_arguments_are_clear_errors(kw, match):
@@ -637,6 +651,45 @@ def test_the_head_s_loss_before_the_prior_trains_the_head_and_not_the_prior():
     assert not grads
     heads = model.pts_bbox_head.task_heads
     assert all(h.heatmap[-1].weight.grad.abs().sum() > 0 for h in heads)
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_with_a_detached_head_the_sum_s_losses_train_the_prior_only():
+    """``detach_head``: the head's heatmap loss on the sum reaches the prior and not the head's
+    heatmap layers; the loss before the prior still trains them; the box regression is as
+    before; in eval mode the answer is the same sum."""
+    model, cfg, pcr = detector()
+    model.train()
+    items = _frames(cfg, pcr, ['the car on the left', 'all the cars'])
+    data = model.data_preprocessor(_batch(items), True)
+    prior = model.heatmap_prior
+    own = prior.loss_weight
+    prior.loss_weight, prior.base_loss_weight, prior.detach_head = 0.0, 1.0, True
+    heads = model.pts_bbox_head.task_heads
+    try:
+        with torch.no_grad():  # a bias that depends on the place, so the sum's loss reaches it
+            nn.init.normal_(prior.w_place.weight, std=0.05)
+        model.zero_grad()
+        losses = model.loss(data['inputs'], data['data_samples'])
+        sum(v for k, v in losses.items() if k.endswith('.loss_heatmap')).backward(retain_graph=True)
+        assert all(
+            h.heatmap[-1].weight.grad is None or not h.heatmap[-1].weight.grad.any() for h in heads
+        )
+        assert prior.w_place.weight.grad.abs().sum() > 0
+        model.zero_grad()
+        sum(v for k, v in losses.items() if k.endswith('loss_heatmap_base')).backward(
+            retain_graph=True
+        )
+        assert all(h.heatmap[-1].weight.grad.abs().sum() > 0 for h in heads)
+        model.zero_grad()
+        sum(v for k, v in losses.items() if k.endswith('loss_bbox')).backward()
+        # the box regression of the task whose class the referents have (cars) still learns
+        grads = [h.reg[-1].weight.grad for h in heads]
+        assert any(g is not None and g.abs().sum() > 0 for g in grads)
+    finally:
+        prior.loss_weight, prior.base_loss_weight, prior.detach_head = own, 0.0, False
+        with torch.no_grad():
+            prior.w_place.weight.zero_()
 
 
 @pytest.mark.usefixtures('mmdet3d_scope')

@@ -2,6 +2,8 @@
 the head's ground truth, and the loss scores the final heatmap logits at the very cells the
 head's own targets put the referents' and the distractors' peaks in."""
 
+import math
+
 import pytest
 import torch
 from mmdet3d.registry import MODELS
@@ -299,3 +301,71 @@ def test_the_gate_s_hard_negatives_are_the_head_s_answers_no_referent_explains()
     assert hard.tolist() == [gate[0, 1, 1, 6].item(), gate[0, 0, 6, 6].item()]
     one = TextConditionedMixin._gate_hard_negatives(gate, base, targets, 0.1, 1)
     assert one.tolist() == [gate[0, 1, 1, 6].item()]
+
+
+def test_the_gate_s_answer_loss_weights_every_cell_by_the_head_s_probability():
+    """``gate_answer_weight``: the cross-entropy of the gate against the referents' heatmaps
+    at every cell, weighted by the head's probability before the prior: a cell the head does
+    not answer hardly counts, an answer no referent explains counts as a negative."""
+    from t2r_plugin.models.detectors.text_conditioned import TextConditionedMixin
+
+    base = torch.full((1, 1, 4, 4), -20.0)  # the head answers two cells only
+    base[0, 0, 1, 1] = 0.0  # p 0.5, a referent's centre (target 1)
+    base[0, 0, 3, 3] = 0.0  # p 0.5, no referent there (target 0)
+    targets = torch.zeros_like(base)
+    targets[0, 0, 1, 1] = 1.0
+    gate = torch.zeros_like(base, requires_grad=True)  # σ = 0.5 everywhere
+    with torch.no_grad():
+        gate[0, 0, 0, 0] = -50.0  # a wrong gate where the head does not answer: ~no weight
+    loss = TextConditionedMixin._gate_answer_loss(gate, base, targets)
+    assert torch.allclose(loss, torch.tensor(math.log(2.0)), atol=1e-4)
+    loss.backward()
+    # the gradient lowers the gate at the unexplained answer and raises it at the referent
+    assert gate.grad[0, 0, 1, 1] < 0 < gate.grad[0, 0, 3, 3]
+    assert gate.grad[0, 0, 0, 0].abs() < 1e-6
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_the_gate_s_answer_loss_is_wired_into_the_detector():
+    """With ``gate_answer_weight`` the detector's losses hold ``loss_prior_gate_answers``: the
+    weighted cross-entropy of the gate's logits against the head's own target heatmaps, and it
+    trains the prior; the option needs ``suppress='gate'``."""
+    cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
+    pcr = crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
+    cfg.model.referent_loss = dict(loss_weight=1.0)
+    prior = dict(type='PromptHeatmapPrior', point_cloud_range=pcr, loss_weight=0.0)
+    with pytest.raises(ValueError, match="gate_answer_weight are losses of suppress='gate'"):
+        MODELS.build(dict(cfg.model, heatmap_prior=dict(prior, gate_answer_weight=1.0)))
+    cfg.model.heatmap_prior = dict(
+        prior, suppress='gate', gate_loss_weight=1.0, gate_answer_weight=0.5
+    )
+    torch.manual_seed(0)
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    model.train()
+    data = model.data_preprocessor(_batch(_frames(cfg, pcr, ['the car ahead'])), True)
+    head, bases, outs = model.pts_bbox_head, [], []
+    keep = head.register_forward_hook(
+        lambda m, a, out: bases.append(torch.cat([t[0]['heatmap'] for t in out], 1))
+    )
+    hook = model.heatmap_prior.register_forward_hook(lambda m, a, out: outs.append(out))
+    try:
+        gt = split_distractors(data['data_samples'][0].gt_instances_3d)[0]
+        losses = model.loss(data['inputs'], data['data_samples'])
+    finally:
+        keep.remove(), hook.remove()
+    logit = lambda g: torch.log(g) - torch.log1p(-g)  # noqa: E731
+    target = torch.cat(head.get_targets([head._with_zero_velocity(gt)])[0], 1)
+    want = _answer_loss_written_out(logit(outs[0].exp()), bases[0] - outs[0], target)
+    assert torch.allclose(losses['loss_prior_gate_answers'], 0.5 * want, atol=1e-4)
+    model.zero_grad()
+    losses['loss_prior_gate_answers'].backward()
+    assert model.heatmap_prior.w_bias.weight.grad.abs().sum() > 0
+
+
+def _answer_loss_written_out(gate, base, targets):
+    """The answer loss written out: Σ σ(base) BCE(σ(gate), targets) / Σ σ(base)."""
+    w = base.sigmoid()
+    p = gate.sigmoid().clamp(1e-7, 1 - 1e-7)
+    bce = -(targets * p.log() + (1 - targets) * (1 - p).log())
+    return (w * bce).sum() / w.sum()

@@ -315,8 +315,16 @@ class TextConditionedMixin:
             self._prior_biases = biases
             self._prior_gate_logits = gate_logits
             self._prior_bases = [levels[0]['heatmap'] for levels in output]
+        # with detach_head the sum's losses train the prior only (the head: its loss before it)
+        detach = self.training and bool(getattr(prior, 'detach_head', False))
         return type(output)(
-            [dict(d, heatmap=d['heatmap'] + biases[lvl][task]) for lvl, d in enumerate(levels)]
+            [
+                dict(
+                    d,
+                    heatmap=(d['heatmap'].detach() if detach else d['heatmap']) + biases[lvl][task],
+                )
+                for lvl, d in enumerate(levels)
+            ]
             for task, levels in enumerate(output)
         )
 
@@ -564,8 +572,9 @@ class TextConditionedMixin:
         head = self._prior_head
         gts = [s.gt_instances_3d for s in batch_data_samples]
         negative_score = getattr(prior, 'gate_negative_score', None) if gate_weight > 0 else None
+        answer_weight = getattr(prior, 'gate_answer_weight', 0.0)
         heatmaps = None  # the head's targets, per task (K, N_task, H, W)
-        if negative_score is not None or any(w > 0 for w in weights.values()):
+        if negative_score is not None or answer_weight > 0 or any(w > 0 for w in weights.values()):
             pad = getattr(head, '_with_zero_velocity', None)  # 7-d VoD boxes -> CenterHead's 9-d
             heatmaps = head.get_targets([pad(gt) for gt in gts] if pad is not None else gts)[0]
         losses = {}
@@ -593,6 +602,10 @@ class TextConditionedMixin:
             else:
                 loss = nn.functional.binary_cross_entropy_with_logits(logits, targets)
             losses['loss_prior_gate'] = gate_weight * loss
+            if answer_weight > 0:
+                losses['loss_prior_gate_answers'] = answer_weight * self._gate_answer_loss(
+                    gate, torch.cat(bases, 1), torch.cat(heatmaps, 1)
+                )
         if not any(w > 0 for w in weights.values()):
             return losses
         for task, target in enumerate(heatmaps):
@@ -609,6 +622,27 @@ class TextConditionedMixin:
                         pred, target, avg_factor=avg
                     )
         return losses
+
+    @staticmethod
+    def _gate_answer_loss(gate: Tensor, base: Tensor, targets: Tensor) -> Tensor:
+        """The gate's cross-entropy against the referents' heatmaps where the head answers.
+
+        Args:
+            gate: ``(K, N, H, W)`` gate logits.
+            base: ``(K, N, H, W)`` the head's heatmap logits before the prior.
+            targets: ``(K, N, H, W)`` the head's target heatmaps of the referents (a Gaussian
+                each, in [0, 1]).
+
+        Returns:
+            The mean over cells and channels of ``BCE(σ(gate), targets)`` weighted by the
+            head's probability ``σ(base)`` (detached): the gate learns most where the head's
+            answer is, referent or not.
+        """
+        weight = base.detach().sigmoid()
+        bce = nn.functional.binary_cross_entropy_with_logits(
+            gate, targets.to(gate.dtype), reduction='none'
+        )
+        return (weight * bce).sum() / weight.sum().clamp(min=1e-6)
 
     @staticmethod
     def _gate_hard_negatives(

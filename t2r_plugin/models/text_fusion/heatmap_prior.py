@@ -204,6 +204,21 @@ class PromptHeatmapPrior(BaseModule):
             objects no prompt names, the head's false positives, which the frame's other
             prompts' referents (the distractors) rarely include. None: off.
         gate_negatives (int): At most this many such answers per prompt, the strongest.
+        gate_answer_weight (float): With ``'gate'``, the weight of a second loss of the gate:
+            its binary cross-entropy at every cell and class channel against the referents'
+            target heatmaps (a Gaussian each, soft targets), weighted by the head's probability
+            there before the prior (detached) and averaged over those weights: the gate learns
+            at every answer the head would give (the referents and the frame's other objects of
+            the class alike), not at the centre cells alone (computed by
+            ``TextConditioned3DDetector``, ``loss_prior_gate_answers``). 0: off.
+        detach_head (bool): In training, the summed heatmap takes the head's heatmap detached
+            (read by ``TextConditioned3DDetector``): the losses of the sum (the head's heatmap
+            loss, the referent loss) train the prior only, and the head's heatmap learns from
+            ``base_loss_weight`` alone, as its text fusion alone trains it. Trained through the
+            sum, the head makes up for the prior's lowering at the referents and fights its own
+            loss before the prior: at demo size the head of a trained below-best prior, the
+            prior set to 0, had an EAA / DCA mAP of 18.29 / 18.12 against GGF's 23.23 / 23.33.
+            Needs ``base_loss_weight > 0`` and a prior the sum trains (not ``'gate'``).
         norm_cfg (dict): Norm after ``ψ``'s conv.
         act_cfg (dict): Activation after it.
         init_cfg (dict, optional): mmengine init config.
@@ -244,6 +259,8 @@ class PromptHeatmapPrior(BaseModule):
         gate_loss_weight: float = 0.0,
         gate_negative_score: Optional[float] = None,
         gate_negatives: int = 8,
+        gate_answer_weight: float = 0.0,
+        detach_head: bool = False,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
         act_cfg: dict = dict(type='ReLU'),
         init_cfg: Optional[dict] = None,
@@ -262,20 +279,27 @@ class PromptHeatmapPrior(BaseModule):
                 f'PromptHeatmapPrior: max_quantities must be >= 1 and the softnesses positive, '
                 f'got {max_quantities}, {length_softness}, {speed_softness}'
             )
-        if min(loss_weight, base_loss_weight, gate_loss_weight) < 0:
+        if min(loss_weight, base_loss_weight, gate_loss_weight, gate_answer_weight) < 0:
             raise ValueError(
-                f'PromptHeatmapPrior: loss_weight, base_loss_weight and gate_loss_weight must '
-                f'be >= 0, got {loss_weight}, {base_loss_weight} and {gate_loss_weight}'
+                f'PromptHeatmapPrior: loss_weight, base_loss_weight, gate_loss_weight and '
+                f'gate_answer_weight must be >= 0, got {loss_weight}, {base_loss_weight}, '
+                f'{gate_loss_weight} and {gate_answer_weight}'
             )
         if suppress == 'gate' and gate_loss_weight <= 0:
             raise ValueError(
                 "PromptHeatmapPrior: suppress='gate' needs gate_loss_weight > 0 (the losses of "
                 'the summed heatmap do not reach the gate)'
             )
-        if gate_loss_weight > 0 and suppress != 'gate':
+        if (gate_loss_weight > 0 or gate_answer_weight > 0) and suppress != 'gate':
             raise ValueError(
-                f"PromptHeatmapPrior: gate_loss_weight is the loss of suppress='gate', got "
-                f'suppress={suppress!r}'
+                f"PromptHeatmapPrior: gate_loss_weight and gate_answer_weight are losses of "
+                f"suppress='gate', got suppress={suppress!r}"
+            )
+        if detach_head and (base_loss_weight <= 0 or suppress == 'gate'):
+            raise ValueError(
+                'PromptHeatmapPrior: detach_head needs base_loss_weight > 0 (the head would not '
+                "learn its heatmap) and a prior the sum trains (not suppress='gate'), got "
+                f'base_loss_weight={base_loss_weight}, suppress={suppress!r}'
             )
         if candidate_score is not None and not 0 < candidate_score < 1:
             raise ValueError(
@@ -327,6 +351,8 @@ class PromptHeatmapPrior(BaseModule):
             )
         self.gate_negative_score = gate_negative_score
         self.gate_negatives = int(gate_negatives)
+        self.gate_answer_weight = float(gate_answer_weight)
+        self.detach_head = bool(detach_head)
         self.last_gate_logits: Optional[Tensor] = None  # set by forward in training ('gate')
         self.init_logit = float(init_logit)
         self.suppress = suppress
