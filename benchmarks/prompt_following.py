@@ -109,6 +109,20 @@ VARIANTS = {
     'ggf-php-motion3-ext7': dict(
         config='php', prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7))
     ),
+    # the 3 x 3 / 7 x 7 checkpoint read out with its prior scaled (0: the head alone) or with
+    # the cells within 1 logit of the prompt's best keeping the head's score
+    **{
+        f'ggf-php-motion3-ext7-{name}-at-test': dict(
+            config='php',
+            prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), **option),
+            checkpoint_of='ggf-php-motion3-ext7',
+        )
+        for name, option in (
+            ('scale0', dict(test_scale=0.0)),
+            ('scale0.5', dict(test_scale=0.5)),
+            ('margin1', dict(test_best_margin=1.0)),
+        )
+    },
     # the sum's losses train the prior only; the head learns from its loss before the prior
     'ggf-php-motion3-ext7-detach': dict(
         config='php',
@@ -338,6 +352,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         ATTRIBUTES,
         WORDINGS,
         evaluate_prompt_following,
+        format_answer_counts,
         format_contrasts,
     )
     from t2r_plugin.io.outputs import atomic_write_json
@@ -405,6 +420,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         )
         for wording in WORDINGS:
             print('\n'.join(format_contrasts({name: res['summary']}, wording)), flush=True)
+        print('\n'.join(format_answer_counts({name: res['summary']})), flush=True)
     print('[prompt-following] timing the trained models in turns', flush=True)
     cost = time_variants(trained, data_root, args.reps)
     if tmp is not None:
@@ -419,6 +435,8 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
     for wording in WORDINGS:
         print('\n'.join(format_contrasts(summaries, wording)))
         print()
+    print('\n'.join(format_answer_counts(summaries)))
+    print()
     col = max(14, *(len(n) + 2 for n in args.variants))
     print(f'{"":<26}' + ''.join(f'{n:>{col}}' for n in args.variants))
     for key in HEADLINE:

@@ -98,6 +98,24 @@ def test_summarize_scores_text_blind_and_perfect_answers():
             assert perfect[wording][attribute]['ap'] == pytest.approx(1.0)
             assert blind[wording][attribute]['ap'] < 1.0
             assert perfect[wording][attribute]['pairs'] >= 1
+            # every box on an object; the perfect answer has as many boxes as referents
+            for summary in (blind, perfect):
+                assert summary[wording][attribute]['on_objects'] == pytest.approx(1.0)
+            fig = perfect[wording][attribute]
+            assert fig['answers'] == pytest.approx(fig['referents'])
+            assert blind[wording][attribute]['answers'] == pytest.approx(3.0)
+    # a box far from every object carries its score off the objects
+    far = [
+        PromptAnswer(
+            0,
+            p,
+            np.array([[30.0, 30.0], [objects[0].x, objects[0].y]]),
+            np.array([0.25, 0.75]),
+            np.array([2, 2]),
+        )
+        for p in pairs
+    ]
+    assert summarize(far, {0: objects})['grammar']['side']['on_objects'] == pytest.approx(0.75)
 
 
 def test_referent_ap_counts_wrong_class_and_far_answers_as_false_positives():

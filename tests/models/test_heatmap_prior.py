@@ -136,6 +136,7 @@ def test_word_table_reads_the_prompts_words():
         (dict(gate_negative_score=1.0), 'gate_negative_score'),
         (dict(gate_negatives=0), 'gate_negatives'),
         (dict(gate_power=0.0), 'gate_power'),
+        (dict(test_scale=-1.0), 'test_scale must be >= 0'),
         (dict(loss_weight=0.0, detach_head=True), 'detach_head needs base_loss_weight > 0'),
         (
             dict(
@@ -266,6 +267,22 @@ def test_a_test_margin_keeps_near_best_cells_in_eval_mode_only():
     below = plain(x, text)  # the bias less the prompt's best, <= 0
     assert torch.allclose(prior(x, text), (below + 2.0).clamp(max=0))
     assert (prior(x, text) == 0).sum() > (below == 0).sum()
+
+
+def test_a_test_scale_multiplies_the_output_in_eval_mode_only():
+    prior = build(suppress='below-best', loss_weight=0.0, test_scale=0.5)
+    with torch.no_grad():
+        nn.init.normal_(prior.w_place.weight, std=0.5)
+    x, text = torch.randn(1, 8, 10, 12), random_text_features(1)
+    plain = build(suppress='below-best', loss_weight=0.0)
+    plain.load_state_dict(prior.state_dict())
+    prior.train(), plain.train()
+    assert torch.equal(prior(x, text), plain(x, text))
+    prior.eval(), plain.eval()
+    assert (plain(x, text) < 0).any()
+    assert torch.allclose(prior(x, text), 0.5 * plain(x, text))
+    prior.test_scale = 0.0  # the head's answer alone
+    assert not prior(x, text).any()
 
 
 def test_with_peak_windows_the_prior_moves_scores_but_not_an_objects_peak():

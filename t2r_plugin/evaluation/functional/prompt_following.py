@@ -344,8 +344,9 @@ def summarize(
         class_names: The model's classes.
 
     Returns:
-        ``{wording: {attribute: {'contrast', 'ap', 'pairs'}}}`` (NaN where an attribute has
-        no pair).
+        ``{wording: {attribute: {'contrast', 'ap', 'pairs', 'prompts', 'answers',
+        'referents', 'on_objects'}}}`` (NaN where an attribute has no pair; the last three
+        from :func:`_answer_counts`).
     """
     groups: Dict[tuple, Dict[str, PromptAnswer]] = {}
     for a in answers:
@@ -394,6 +395,7 @@ def summarize(
                 ap=ap,
                 pairs=pairs // 2,
                 prompts=len(chosen),
+                **_answer_counts(chosen, objects_of),
             )
     return out
 
@@ -496,6 +498,38 @@ def evaluate_prompt_following(
     )
 
 
+def _answer_counts(
+    chosen: Sequence[PromptAnswer], objects_of: Dict[int, Sequence[ObjectKinematics]]
+) -> Dict[str, float]:
+    """How many boxes the prompts get and how much of their score lies on objects.
+
+    Returns:
+        ``answers``: boxes per prompt; ``referents``: referents per prompt; ``on_objects``:
+        the share of the answers' summed score on boxes within :data:`MATCH_RADIUS` of one of
+        the frame's objects (the rest satisfies no motion or speed, whatever the prompt); NaN
+        where there is no prompt or no score.
+    """
+    if not chosen:
+        return dict(answers=math.nan, referents=math.nan, on_objects=math.nan)
+    total = on = 0.0
+    for a in chosen:
+        scores = np.asarray(a.scores, dtype=np.float64)
+        objects = objects_of[a.frame]
+        if not len(scores):
+            continue
+        total += float(scores.sum())
+        if objects:
+            xy = np.array([[o.x, o.y] for o in objects])
+            centers = np.asarray(a.centers, dtype=np.float64).reshape(-1, 2)
+            near = np.linalg.norm(centers[:, None] - xy[None], axis=-1).min(1) <= MATCH_RADIUS
+            on += float(scores[near].sum())
+    return dict(
+        answers=sum(len(a.scores) for a in chosen) / len(chosen),
+        referents=sum(len(a.prompt.referents) for a in chosen) / len(chosen),
+        on_objects=on / total if total > 0 else math.nan,
+    )
+
+
 def format_contrasts(summaries: Dict[str, Dict], wording: str = 'grammar') -> List[str]:
     """Table lines: one row per attribute, contrast and AP of every model, for one wording."""
     names = list(summaries)
@@ -510,6 +544,23 @@ def format_contrasts(summaries: Dict[str, Dict], wording: str = 'grammar') -> Li
             cells.append(f'{_fmt(c)} / {_fmt(ap)}'.rjust(col))
         pairs = summaries[names[0]][wording][attribute]['pairs'] if names else 0
         lines.append(f'{attribute + f" ({pairs} pairs)":<26}' + ''.join(cells))
+    return lines
+
+
+def format_answer_counts(summaries: Dict[str, Dict], wording: str = 'grammar') -> List[str]:
+    """Table lines: per attribute, every model's boxes per prompt and score share on objects."""
+    names = list(summaries)
+    col = max(14, *(len(n) + 2 for n in names))
+    head = f'{"boxes / on objects (" + wording + ")":<32}' + ''.join(f'{n:>{col}}' for n in names)
+    lines = [head, '-' * len(head)]
+    for attribute in ATTRIBUTES:
+        cells = []
+        for n in names:
+            fig = summaries[n][wording][attribute]
+            boxes, share = fig.get('answers', math.nan), fig.get('on_objects', math.nan)
+            cells.append(f'{boxes:.1f} / {share:.2f}'.rjust(col))
+        refs = summaries[names[0]][wording][attribute].get('referents', math.nan) if names else 0
+        lines.append(f'{attribute + f" ({refs:.2f} referents)":<32}' + ''.join(cells))
     return lines
 
 
