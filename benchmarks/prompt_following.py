@@ -29,8 +29,15 @@ heatmap plus ``log σ`` of a gate trained at the referents and distractors, the 
 detector's learning rate), ``ggf-php-gate-negatives`` (its loss also 0 at the head's
 answers no referent explains, ``gate_negative_score=0.1``), ``ggf-php-gate-power{2,4}-at-test``
 (the gate's checkpoint with ``gate_power`` 2 or 4), ``ggf-php-gate-lr2.5`` (the prior at 2.5x
-the learning rate), ``ggf-php-no-base-loss`` (the shipped form without the head's loss before
-the prior), ``ggf-php-previous`` (the previous shipped form: 3 x 3, no loss before the
+the learning rate), ``ggf-php-gate-answers`` (the gate's loss also at every cell, weighted by
+the head's probability: ``gate_answer_weight=1``; ``-lr2.5``, ``-power{2,4}-at-test``),
+``ggf-php-gate-tables5`` (the gate with the prior's hashed word and quantity tables at 5x),
+``ggf-php-motion3-ext7-{scale0,scale0.5,margin1,candidates}-at-test`` (the 3 x 3 / 7 x 7
+checkpoint read with ``test_scale`` 0 (the head alone) or 0.5, ``test_best_margin=1``, or
+relative to the best of the head's candidates, ``candidate_score=0.2``),
+``ggf-php-motion3-ext7-detach`` (``detach_head=True``: the sum's losses train the prior only;
+``-scale{0,0.5}-at-test``), ``ggf-php-no-base-loss`` (the shipped form without the head's loss
+before the prior), ``ggf-php-previous`` (the previous shipped form: 3 x 3, no loss before the
 prior) and, each measured against that previous form: ``ggf-php-no-referents`` (without the
 referent loss and the distractors), ``ggf-php-additive`` (the prior's additive bias and its own
 heatmap loss), ``ggf-php-candidates`` / ``ggf-php-margin2`` / ``ggf-php-below-zero`` (the other
@@ -121,6 +128,7 @@ VARIANTS = {
             ('scale0', dict(test_scale=0.0)),
             ('scale0.5', dict(test_scale=0.5)),
             ('margin1', dict(test_best_margin=1.0)),
+            ('candidates', dict(candidate_score=0.2)),
         )
     },
     # the sum's losses train the prior only; the head learns from its loss before the prior
@@ -128,6 +136,18 @@ VARIANTS = {
         config='php',
         prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), detach_head=True),
     ),
+    **{
+        f'ggf-php-motion3-ext7-detach-scale{k}-at-test': dict(
+            config='php',
+            prior=dict(
+                motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
+                detach_head=True,
+                test_scale=float(k),
+            ),
+            checkpoint_of='ggf-php-motion3-ext7-detach',
+        )
+        for k in ('0', '0.5')
+    },
     # a gate log σ(z) on the head's heatmap, z trained at the referents and distractors
     # (at the shipped prior's 5x learning rate its logits swung by 5 between steps)
     'ggf-php-gate': dict(

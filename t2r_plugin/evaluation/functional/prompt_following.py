@@ -530,38 +530,46 @@ def _answer_counts(
     )
 
 
-def format_contrasts(summaries: Dict[str, Dict], wording: str = 'grammar') -> List[str]:
-    """Table lines: one row per attribute, contrast and AP of every model, for one wording."""
+def _attribute_table(
+    summaries: Dict[str, Dict], wording: str, title: str, width: int, cell, label
+) -> List[str]:
+    """Table lines of one wording: the model names, then one row per attribute.
+
+    Each row is ``label(the first model's figures)`` and ``cell(figures)`` of every model.
+    """
     names = list(summaries)
     col = max(14, *(len(n) + 2 for n in names))
-    head = f'{"contrast / AP (" + wording + ")":<26}' + ''.join(f'{n:>{col}}' for n in names)
+    head = f'{title + " (" + wording + ")":<{width}}' + ''.join(f'{n:>{col}}' for n in names)
     lines = [head, '-' * len(head)]
     for attribute in ATTRIBUTES:
-        cells = []
-        for n in names:
-            fig = summaries[n][wording][attribute]
-            c, ap = fig['contrast'], fig['ap']
-            cells.append(f'{_fmt(c)} / {_fmt(ap)}'.rjust(col))
-        pairs = summaries[names[0]][wording][attribute]['pairs'] if names else 0
-        lines.append(f'{attribute + f" ({pairs} pairs)":<26}' + ''.join(cells))
+        cells = ''.join(cell(summaries[n][wording][attribute]).rjust(col) for n in names)
+        first = summaries[names[0]][wording][attribute] if names else {}
+        lines.append(f'{attribute + " (" + label(first) + ")":<{width}}' + cells)
     return lines
+
+
+def format_contrasts(summaries: Dict[str, Dict], wording: str = 'grammar') -> List[str]:
+    """Table lines: one row per attribute, contrast and AP of every model, for one wording."""
+    return _attribute_table(
+        summaries,
+        wording,
+        'contrast / AP',
+        26,
+        lambda fig: f'{_fmt(fig["contrast"])} / {_fmt(fig["ap"])}',
+        lambda fig: f'{fig.get("pairs", 0)} pairs',
+    )
 
 
 def format_answer_counts(summaries: Dict[str, Dict], wording: str = 'grammar') -> List[str]:
     """Table lines: per attribute, every model's boxes per prompt and score share on objects."""
-    names = list(summaries)
-    col = max(14, *(len(n) + 2 for n in names))
-    head = f'{"boxes / on objects (" + wording + ")":<32}' + ''.join(f'{n:>{col}}' for n in names)
-    lines = [head, '-' * len(head)]
-    for attribute in ATTRIBUTES:
-        cells = []
-        for n in names:
-            fig = summaries[n][wording][attribute]
-            boxes, share = fig.get('answers', math.nan), fig.get('on_objects', math.nan)
-            cells.append(f'{boxes:.1f} / {share:.2f}'.rjust(col))
-        refs = summaries[names[0]][wording][attribute].get('referents', math.nan) if names else 0
-        lines.append(f'{attribute + f" ({refs:.2f} referents)":<32}' + ''.join(cells))
-    return lines
+    return _attribute_table(
+        summaries,
+        wording,
+        'boxes / on objects',
+        32,
+        lambda fig: f'{fig.get("answers", math.nan):.1f} / {fig.get("on_objects", math.nan):.2f}',
+        lambda fig: f'{fig.get("referents", math.nan):.2f} referents',
+    )
 
 
 def _fmt(v: float) -> str:
