@@ -553,7 +553,9 @@ class TextConditionedMixin:
         (``loss_prior_gate``): the binary cross-entropy of the gate ``σ(z)`` (its output is
         ``log σ(z)``; computed from the logits ``z``) at the referents' centre cells (1) and
         the distractors' (0), and with ``gate_negative_score`` at the head's own answers that
-        no referent explains (0, :meth:`_gate_hard_negatives`). No weight set: no loss.
+        no referent explains (0, :meth:`_gate_hard_negatives`); with ``gate_answer_weight``
+        (``loss_prior_gate_answers``) at every cell, weighted by the head's probability
+        (:meth:`_gate_answer_loss`). No weight set: no loss.
 
         Args:
             batch_data_samples: The samples, their ground truth the referents only.
