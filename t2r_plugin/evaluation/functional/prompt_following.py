@@ -228,10 +228,8 @@ def answer_satisfies(
     out = np.zeros(len(centers), dtype=bool)
     if not objects or not len(centers):
         return out
-    obj_xy = np.array([[o.x, o.y] for o in objects])
-    dist = np.linalg.norm(centers[:, None, :] - obj_xy[None], axis=-1)
-    nearest = dist.argmin(axis=1)
-    for i, (j, d) in enumerate(zip(nearest, dist[np.arange(len(centers)), nearest])):
+    nearest, distance = _nearest_objects(centers, objects)
+    for i, (j, d) in enumerate(zip(nearest, distance)):
         if d > MATCH_RADIUS:
             continue
         obj = objects[j]
@@ -240,6 +238,19 @@ def answer_satisfies(
         else:
             out[i] = query_of('speed', value, obj.category).speed.contains(obj.speed)
     return out
+
+
+def _nearest_objects(
+    centers: np.ndarray, objects: Sequence[ObjectKinematics]
+) -> Tuple[np.ndarray, np.ndarray]:
+    """``(N,)`` index of the object nearest to each ``(N, 2)`` centre and its BEV distance (m).
+
+    ``objects`` must not be empty.
+    """
+    obj_xy = np.array([[o.x, o.y] for o in objects])
+    dist = np.linalg.norm(centers[:, None, :] - obj_xy[None], axis=-1)
+    nearest = dist.argmin(axis=1)
+    return nearest, dist[np.arange(len(centers)), nearest]
 
 
 def contrast(
@@ -519,10 +530,8 @@ def _answer_counts(
             continue
         total += float(scores.sum())
         if objects:
-            xy = np.array([[o.x, o.y] for o in objects])
             centers = np.asarray(a.centers, dtype=np.float64).reshape(-1, 2)
-            near = np.linalg.norm(centers[:, None] - xy[None], axis=-1).min(1) <= MATCH_RADIUS
-            on += float(scores[near].sum())
+            on += float(scores[_nearest_objects(centers, objects)[1] <= MATCH_RADIUS].sum())
     return dict(
         answers=sum(len(a.scores) for a in chosen) / len(chosen),
         referents=sum(len(a.prompt.referents) for a in chosen) / len(chosen),

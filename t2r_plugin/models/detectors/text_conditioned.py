@@ -586,13 +586,11 @@ class TextConditionedMixin:
             if distractors is None:
                 distractors = [gt[:0] for gt in gts]
             logits, targets = self._at_object_centres(gate, gts, distractors, head.train_cfg)
+            if negative_score is not None or answer_weight > 0:  # all tasks' channels at once
+                base_all, targets_all = torch.cat(bases, 1), torch.cat(heatmaps, 1)
             if negative_score is not None:
                 hard = self._gate_hard_negatives(
-                    gate,
-                    torch.cat(bases, 1),
-                    torch.cat(heatmaps, 1),
-                    negative_score,
-                    prior.gate_negatives,
+                    gate, base_all, targets_all, negative_score, prior.gate_negatives
                 )
                 if logits is None:
                     logits, targets = hard, torch.zeros_like(hard)
@@ -606,7 +604,7 @@ class TextConditionedMixin:
             losses['loss_prior_gate'] = gate_weight * loss
             if answer_weight > 0:
                 losses['loss_prior_gate_answers'] = answer_weight * self._gate_answer_loss(
-                    gate, torch.cat(bases, 1), torch.cat(heatmaps, 1)
+                    gate, base_all, targets_all
                 )
         if not any(w > 0 for w in weights.values()):
             return losses
