@@ -369,3 +369,90 @@ def _answer_loss_written_out(gate, base, targets):
     p = gate.sigmoid().clamp(1e-7, 1 - 1e-7)
     bce = -(targets * p.log() + (1 - targets) * (1 - p).log())
     return (w * bce).sum() / w.sum()
+
+
+def _instances(boxes, labels):
+    gt = InstanceData()
+    gt.bboxes_3d = LiDARInstance3DBoxes(torch.tensor(boxes, dtype=torch.float32), box_dim=7)
+    gt.labels_3d = torch.tensor(labels)
+    return gt
+
+
+def test_the_rank_loss_scores_every_referent_distractor_pair_of_a_sample():
+    """``rank_loss_weight``: per sample the mean of ``softplus(m_d - m_r)`` over its (referent,
+    distractor) pairs at their centre cells and class channels; a sample without distractors
+    gives no pair; the gradient raises the referent and lowers the distractor."""
+    from t2r_plugin.models.detectors.text_conditioned import TextConditionedMixin
+
+    train_cfg = dict(
+        point_cloud_range=[0.0, 0.0, -3.0, 8.0, 8.0, 1.0], voxel_size=[0.5, 0.5], out_size_factor=2
+    )  # 1 m cells, 8 x 8
+    maps = torch.zeros(2, 2, 8, 8, requires_grad=True)
+    with torch.no_grad():
+        maps[0, 0, 2, 1] = 1.0  # referent (class 0) at x 1.5, y 2.5
+        maps[0, 1, 5, 6] = 3.0  # distractor (class 1) at x 6.5, y 5.5
+        maps[0, 0, 5, 6] = -9.0  # the distractor's cell in another class: not read
+    referents = [
+        _instances([[1.5, 2.5, 0, 1, 1, 1, 0]], [0]),
+        _instances([[3.5, 3.5, 0, 1, 1, 1, 0]], [1]),
+    ]
+    distractors = [
+        _instances([[6.5, 5.5, 0, 1, 1, 1, 0], [20.0, 1.0, 0, 1, 1, 1, 0]], [1, 0]),
+        referents[1][:0],
+    ]  # the second one outside the grid; sample 1: none
+    loss = TextConditionedMixin._rank_loss(maps, referents, distractors, train_cfg)
+    assert torch.allclose(loss, torch.nn.functional.softplus(torch.tensor(2.0)), atol=1e-6)
+    loss.backward()
+    assert maps.grad[0, 0, 2, 1] < 0 < maps.grad[0, 1, 5, 6]
+    assert maps.grad[1].abs().sum() == 0 and maps.grad[0, 0, 5, 6] == 0
+    none = TextConditionedMixin._rank_loss(
+        maps, referents[1:] * 2, [referents[1][:0]] * 2, train_cfg
+    )
+    assert none.item() == 0.0 and none.requires_grad
+
+
+@pytest.mark.usefixtures('mmdet3d_scope')
+def test_the_rank_loss_is_wired_into_the_detector():
+    """With ``rank_loss_weight`` the detector's losses hold ``loss_prior_rank`` of the prior's
+    output at the sample's referent and distractors, and it trains the prior; the option is
+    refused with ``suppress='gate'``."""
+    cfg = load_config(REPO / TEXT_CONFIGS['centerpoint_pillar'])
+    pcr = crop_point_cloud_range(cfg.model, (0.0, -6.4, 12.8, 6.4), fast_test=True)
+    cfg.model.referent_loss = dict(loss_weight=1.0)
+    prior = dict(type='PromptHeatmapPrior', point_cloud_range=pcr, loss_weight=0.0)
+    with pytest.raises(ValueError, match="rank_loss_weight ranks the prior's output"):
+        MODELS.build(
+            dict(
+                cfg.model,
+                heatmap_prior=dict(
+                    prior, suppress='gate', gate_loss_weight=1.0, rank_loss_weight=1.0
+                ),
+            )
+        )
+    with pytest.raises(ValueError, match='rank_loss_weight must be >= 0'):
+        MODELS.build(dict(cfg.model, heatmap_prior=dict(prior, rank_loss_weight=-1.0)))
+    cfg.model.heatmap_prior = dict(prior, suppress='below-best', rank_loss_weight=0.5)
+    torch.manual_seed(0)
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    with torch.no_grad():  # a prior that already prefers some cells (zero at init: loss log 2)
+        model.heatmap_prior.w_bias.bias.copy_(torch.tensor([0.0, 0.0, 1.0]))
+        model.heatmap_prior.w_place.bias.normal_(0.0, 1.0)
+    model.train()
+    data = model.data_preprocessor(_batch(_frames(cfg, pcr, ['the car ahead'])), True)
+    outs = []
+    hook = model.heatmap_prior.register_forward_hook(lambda m, a, out: outs.append(out))
+    try:
+        gt, others = split_distractors(data['data_samples'][0].gt_instances_3d)
+        losses = model.loss(data['inputs'], data['data_samples'])
+    finally:
+        hook.remove()
+    head = model.pts_bbox_head
+    values, targets = model._at_object_centres(outs[0], [gt], [others], head.train_cfg)
+    assert int(targets.sum()) == 1 and len(targets) == 3  # one referent, two distractors
+    want = torch.nn.functional.softplus(values[targets < 0.5] - values[targets > 0.5]).mean()
+    assert torch.allclose(losses['loss_prior_rank'], 0.5 * want, atol=1e-5)
+    assert abs(want.item() - math.log(2.0)) > 1e-3  # the prior's preference is scored
+    model.zero_grad()
+    losses['loss_prior_rank'].backward()
+    assert model.heatmap_prior.w_place.weight.grad.abs().sum() > 0

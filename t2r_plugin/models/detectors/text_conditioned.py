@@ -555,7 +555,9 @@ class TextConditionedMixin:
         the distractors' (0), and with ``gate_negative_score`` at the head's own answers that
         no referent explains (0, :meth:`_gate_hard_negatives`); with ``gate_answer_weight``
         (``loss_prior_gate_answers``) at every cell, weighted by the head's probability
-        (:meth:`_gate_answer_loss`). No weight set: no loss.
+        (:meth:`_gate_answer_loss`); with ``rank_loss_weight`` (``loss_prior_rank``) a
+        pairwise ranking loss of the prior's output at the referents over the distractors
+        (:meth:`_rank_loss`). No weight set: no loss.
 
         Args:
             batch_data_samples: The samples, their ground truth the referents only.
@@ -567,19 +569,27 @@ class TextConditionedMixin:
         gate, self._prior_gate_logits = self._prior_gate_logits, None
         weights = dict(prior=prior.loss_weight, base=getattr(prior, 'base_loss_weight', 0.0))
         gate_weight = getattr(prior, 'gate_loss_weight', 0.0)
-        if not any(w > 0 for w in (*weights.values(), gate_weight)):
+        rank_weight = getattr(prior, 'rank_loss_weight', 0.0)
+        if not any(w > 0 for w in (*weights.values(), gate_weight, rank_weight)):
             return {}
         if biases is None:
             raise RuntimeError(f'{type(self).__name__}: the head ran no heatmap prior')
         head = self._prior_head
         gts = [s.gt_instances_3d for s in batch_data_samples]
+        losses = {}
+        if rank_weight > 0:
+            losses['loss_prior_rank'] = rank_weight * self._rank_loss(
+                torch.cat(biases[0], 1),
+                gts,
+                distractors if distractors is not None else [gt[:0] for gt in gts],
+                head.train_cfg,
+            )
         negative_score = getattr(prior, 'gate_negative_score', None) if gate_weight > 0 else None
         answer_weight = getattr(prior, 'gate_answer_weight', 0.0)
         heatmaps = None  # the head's targets, per task (K, N_task, H, W)
         if negative_score is not None or answer_weight > 0 or any(w > 0 for w in weights.values()):
             pad = getattr(head, '_with_zero_velocity', None)  # 7-d VoD boxes -> CenterHead's 9-d
             heatmaps = head.get_targets([pad(gt) for gt in gts] if pad is not None else gts)[0]
-        losses = {}
         if gate_weight > 0:
             if gate is None:
                 raise RuntimeError(f'{type(self).__name__}: the heatmap prior ran no gate')
@@ -622,6 +632,38 @@ class TextConditionedMixin:
                         pred, target, avg_factor=avg
                     )
         return losses
+
+    @classmethod
+    def _rank_loss(
+        cls, maps: Tensor, referents: list, distractors: list, train_cfg: dict
+    ) -> Tensor:
+        """Pairwise logistic ranking loss of ``maps`` at the referents over the distractors.
+
+        Args:
+            maps: ``(K, N, H, W)`` the prior's output, all tasks' channels.
+            referents: Per sample the referents (``InstanceData``).
+            distractors: Per sample the distractors.
+            train_cfg: The head's ``train_cfg`` (where its grid lies).
+
+        Returns:
+            The mean over the samples with both of the mean over their (referent ``r``,
+            distractor ``d``) pairs of ``softplus(m_d - m_r)``, ``m`` the map at the object's
+            centre cell and class channel (:meth:`_at_object_centres`); 0 with a gradient
+            where no sample has a pair.
+        """
+        per_sample = []
+        for k in range(maps.shape[0]):
+            values, targets = cls._at_object_centres(
+                maps[k : k + 1], referents[k : k + 1], distractors[k : k + 1], train_cfg
+            )
+            if values is None:
+                continue
+            pos, neg = values[targets > 0.5], values[targets < 0.5]
+            if len(pos) and len(neg):
+                per_sample.append(nn.functional.softplus(neg[None, :] - pos[:, None]).mean())
+        if not per_sample:
+            return maps.sum() * 0.0
+        return torch.stack(per_sample).mean()
 
     @staticmethod
     def _gate_answer_loss(gate: Tensor, base: Tensor, targets: Tensor) -> Tensor:

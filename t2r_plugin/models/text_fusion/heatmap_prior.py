@@ -211,6 +211,17 @@ class PromptHeatmapPrior(BaseModule):
             at every answer the head would give (the referents and the frame's other objects of
             the class alike), not at the centre cells alone (computed by
             ``TextConditioned3DDetector``, ``loss_prior_gate_answers``). 0: off.
+        rank_loss_weight (float): Weight of a ranking loss of the prior's output in training
+            (``loss_prior_rank``, computed by ``TextConditioned3DDetector``): per sample, the
+            mean over every (referent, distractor) pair of ``softplus(out_d - out_r)``, the
+            output at the two objects' centre cells and class channels; the frame's
+            distractors come from ``Talk2RadarDataset(frame_distractors=True)`` (a sample
+            without both gives no pair). A relative prior only has to rank a frame's objects,
+            and the summed heatmap's losses teach that weakly: at demo size the trained
+            3 x 3 / 7 x 7 form put an "approaching" referent above the class's other objects
+            of its frame in 72 % of pairs, where a logistic regression on the same motion
+            channels reaches an AUC of 0.99. Not with ``'gate'`` (its output carries no
+            gradient). 0: off.
         test_scale (float, optional): In eval mode only, the output times this (0: the head's
             answer alone; below 1 a milder prior: on the demo-size 3 x 3 / 7 x 7 relative form,
             0.5 raised the EAA mAP from 18.93 to 23.41 and lowered the side contrast from
@@ -264,6 +275,7 @@ class PromptHeatmapPrior(BaseModule):
         gate_negative_score: Optional[float] = None,
         gate_negatives: int = 8,
         gate_answer_weight: float = 0.0,
+        rank_loss_weight: float = 0.0,
         test_scale: Optional[float] = None,
         detach_head: bool = False,
         norm_cfg: dict = dict(type='BN2d', eps=1e-3, momentum=0.01),
@@ -284,11 +296,17 @@ class PromptHeatmapPrior(BaseModule):
                 f'PromptHeatmapPrior: max_quantities must be >= 1 and the softnesses positive, '
                 f'got {max_quantities}, {length_softness}, {speed_softness}'
             )
-        if min(loss_weight, base_loss_weight, gate_loss_weight, gate_answer_weight) < 0:
+        weights = (loss_weight, base_loss_weight, gate_loss_weight, gate_answer_weight)
+        if min(*weights, rank_loss_weight) < 0:
             raise ValueError(
-                f'PromptHeatmapPrior: loss_weight, base_loss_weight, gate_loss_weight and '
-                f'gate_answer_weight must be >= 0, got {loss_weight}, {base_loss_weight}, '
-                f'{gate_loss_weight} and {gate_answer_weight}'
+                f'PromptHeatmapPrior: loss_weight, base_loss_weight, gate_loss_weight, '
+                f'gate_answer_weight and rank_loss_weight must be >= 0, got {weights} and '
+                f'{rank_loss_weight}'
+            )
+        if rank_loss_weight > 0 and suppress == 'gate':
+            raise ValueError(
+                "PromptHeatmapPrior: rank_loss_weight ranks the prior's output, which "
+                "suppress='gate' gives without a gradient (train the gate by gate_loss_weight)"
             )
         if suppress == 'gate' and gate_loss_weight <= 0:
             raise ValueError(
@@ -357,6 +375,7 @@ class PromptHeatmapPrior(BaseModule):
         self.gate_negative_score = gate_negative_score
         self.gate_negatives = int(gate_negatives)
         self.gate_answer_weight = float(gate_answer_weight)
+        self.rank_loss_weight = float(rank_loss_weight)
         self.detach_head = bool(detach_head)
         if test_scale is not None and test_scale < 0:
             raise ValueError(f'PromptHeatmapPrior: test_scale must be >= 0, got {test_scale}')
