@@ -104,6 +104,15 @@ def test_summarize_scores_text_blind_and_perfect_answers():
             fig = perfect[wording][attribute]
             assert fig['answers'] == pytest.approx(fig['referents'])
             assert blind[wording][attribute]['answers'] == pytest.approx(3.0)
+            # by ordered value pair: the same figures, one per pair, its instances counted
+            by_pair = perfect[wording][attribute]['by_pair']
+            assert sum(v['pairs'] for v in by_pair.values()) == 2 * fig['pairs']
+            assert all(v['contrast'] == pytest.approx(1.0) for v in by_pair.values())
+            assert all(
+                v['contrast'] == pytest.approx(0.0, abs=1e-12)
+                for v in blind[wording][attribute]['by_pair'].values()
+            )
+            assert set(by_pair) == set(blind[wording][attribute]['by_pair'])
     # a box far from every object carries its score off the objects
     far = [
         PromptAnswer(

@@ -356,8 +356,10 @@ def summarize(
 
     Returns:
         ``{wording: {attribute: {'contrast', 'ap', 'pairs', 'prompts', 'answers',
-        'referents', 'on_objects'}}}`` (NaN where an attribute has no pair; the last three
-        from :func:`_answer_counts`).
+        'referents', 'on_objects', 'by_pair'}}}`` (NaN where an attribute has no pair;
+        ``answers``, ``referents`` and ``on_objects`` from :func:`_answer_counts`;
+        ``by_pair``: ``{'a / b': {'contrast', 'pairs'}}``, the contrast of the pair instances
+        that ask ``a`` against ``b`` only, e.g. ``'crossing / stationary'``).
     """
     groups: Dict[tuple, Dict[str, PromptAnswer]] = {}
     for a in answers:
@@ -369,6 +371,7 @@ def summarize(
         out[wording] = {}
         for attribute in ATTRIBUTES:
             asked, opposite, pairs = [], [], 0
+            by_pair: Dict[Tuple[str, str], Tuple[list, list]] = {}
             for (w, att, frame, _cat), by_value in groups.items():
                 if w != wording or att != attribute:
                     continue
@@ -378,11 +381,16 @@ def summarize(
                         if a == b:
                             continue
                         pairs += 1
-                        for target, ans in ((asked, ans_a), (opposite, ans_b)):
+                        mine = by_pair.setdefault((a, b), ([], []))
+                        for target, own, ans in (
+                            (asked, mine[0], ans_a),
+                            (opposite, mine[1], ans_b),
+                        ):
                             sat = answer_satisfies(
                                 attribute, a, ans.centers, ans.labels, objects, class_names
                             )
                             target.append((ans.scores, sat))
+                            own.append(target[-1])
             chosen = [
                 a
                 for a in answers
@@ -407,8 +415,20 @@ def summarize(
                 pairs=pairs // 2,
                 prompts=len(chosen),
                 **_answer_counts(chosen, objects_of),
+                by_pair={
+                    f'{a} / {b}': dict(contrast=contrast(*lists), pairs=len(lists[0]))
+                    for (a, b), lists in sorted(
+                        by_pair.items(), key=lambda kv: _pair_order(attribute, kv[0])
+                    )
+                },
             )
     return out
+
+
+def _pair_order(attribute: str, pair: Tuple[str, str]) -> Tuple[int, int]:
+    """Sort key of an ordered value pair: the attribute's value order."""
+    values = list(VALUES[attribute])
+    return values.index(pair[0]), values.index(pair[1])
 
 
 def evaluate_prompt_following(
@@ -579,6 +599,32 @@ def format_answer_counts(summaries: Dict[str, Dict], wording: str = 'grammar') -
         lambda fig: f'{fig.get("answers", math.nan):.1f} / {fig.get("on_objects", math.nan):.2f}',
         lambda fig: f'{fig.get("referents", math.nan):.2f} referents',
     )
+
+
+def format_pair_contrasts(
+    summaries: Dict[str, Dict], attribute: str = 'motion', wording: str = 'grammar'
+) -> List[str]:
+    """Table lines: one row per ordered value pair of ``attribute``, every model's contrast."""
+    names = list(summaries)
+    col = max(14, *(len(n) + 2 for n in names))
+    head = f'{attribute + " by pair (" + wording + ")":<34}' + ''.join(f'{n:>{col}}' for n in names)
+    lines = [head, '-' * len(head)]
+    pairs: Dict[str, int] = {}
+    for n in names:
+        for key, fig in summaries[n][wording][attribute].get('by_pair', {}).items():
+            pairs.setdefault(key, fig['pairs'])
+    for key, count in pairs.items():
+        cells = ''.join(
+            _fmt(
+                summaries[n][wording][attribute]
+                .get('by_pair', {})
+                .get(key, {})
+                .get('contrast', math.nan)
+            ).rjust(col)
+            for n in names
+        )
+        lines.append(f'{key + " (" + str(count) + ")":<34}' + cells)
+    return lines
 
 
 def _fmt(v: float) -> str:
