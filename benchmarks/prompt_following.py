@@ -131,6 +131,35 @@ VARIANTS = {
             ('candidates', dict(candidate_score=0.2)),
         )
     },
+    # with a pairwise ranking loss of the prior's output at the referents over the distractors
+    'ggf-php-motion3-ext7-rank': dict(
+        config='php',
+        prior=dict(
+            motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), rank_loss_weight=1.0
+        ),
+    ),
+    # ... with every object of the frame the prompt leaves out as a distractor (the frame's
+    # other prompts name only the counterfactual partner: crossing <-> stationary)
+    **{
+        f'ggf-php-motion3-ext7-rank{w}-all'.replace('rank1-', 'rank-'): dict(
+            config='php',
+            prior=dict(
+                motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
+                rank_loss_weight=float(w),
+            ),
+            all_distractors=True,
+        )
+        for w in (1, 4)
+    },
+    # ... and the motion coefficients (and the words' own rows) at 5x the prior's 5x
+    'ggf-php-motion3-ext7-rank-all-motion-lr5': dict(
+        config='php',
+        prior=dict(
+            motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), rank_loss_weight=1.0
+        ),
+        all_distractors=True,
+        lr_mults={f'heatmap_prior.{n}': 25.0 for n in ('w_motion', 'word_coefficients')},
+    ),
     # the sum's losses train the prior only; the head learns from its loss before the prior
     'ggf-php-motion3-ext7-detach': dict(
         config='php',
@@ -260,8 +289,43 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
     if 'referents' in spec:
         cfg.train_dataloader.dataset.frame_distractors = spec['referents']
         cfg.model.referent_loss = dict(loss_weight=1.0) if spec['referents'] else None
+    if spec.get('all_distractors'):  # every object of the frame the prompt leaves out
+        cfg.train_dataloader.dataset.frame_distractors = every_object_infos(data_root, seed)
     cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
     return cfg
+
+
+def every_object_infos(data_root: str, seed: int) -> str:
+    """VoD training infos holding every object of the synthetic set's frames.
+
+    The set's own ``label_2`` holds a frame's first prompt's referents only; the generator
+    without prompts (``t2r synth --no-prompts``, the same scenes for the same seed and frame
+    count) writes every object, converted by ``t2r create-data --no-prompts``. Written once,
+    beside ``data_root``; returns the absolute path for ``Talk2RadarDataset(frame_distractors=)``.
+    """
+    from t2r_plugin.datasets.synthetic import generate_dataset
+    from t2r_plugin.datasets.vod_converter import create_info_files, info_file_name
+    from t2r_plugin.io.outputs import replace_dir
+
+    root = osp.abspath(data_root).rstrip('/') + '-every-object'
+    infos = osp.join(root, SENSOR, info_file_name('train', with_prompts=False))
+    if osp.isfile(infos):
+        return infos
+    frames = 0
+    for split in ('train', 'val', 'test'):
+        with open(osp.join(data_root, SENSOR, 'ImageSets', f'{split}.txt')) as f:
+            frames += sum(1 for line in f if line.strip())
+    with replace_dir(root) as tmp:
+        generate_dataset(tmp, num_frames=frames, seed=seed, sensor=SENSOR, prompts=False)
+        create_info_files(
+            tmp,
+            SENSOR,
+            osp.join(tmp, SENSOR),
+            splits=('train',),
+            with_prompts=False,
+            log=lambda msg: None,
+        )
+    return infos
 
 
 def validate(cfg, checkpoint: str) -> Dict[str, float]:
@@ -374,6 +438,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         evaluate_prompt_following,
         format_answer_counts,
         format_contrasts,
+        format_pair_contrasts,
     )
     from t2r_plugin.io.outputs import atomic_write_json
 
@@ -456,6 +521,8 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         print('\n'.join(format_contrasts(summaries, wording)))
         print()
     print('\n'.join(format_answer_counts(summaries)))
+    print()
+    print('\n'.join(format_pair_contrasts(summaries)))
     print()
     col = max(14, *(len(n) + 2 for n in args.variants))
     print(f'{"":<26}' + ''.join(f'{n:>{col}}' for n in args.variants))

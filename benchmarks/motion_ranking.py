@@ -1,0 +1,241 @@
+"""How well a trained Prompt Heatmap Prior ranks a frame's objects for motion prompts.
+
+A relative prior (``suppress='below-best'``) keeps the head's score at the prompt's best cell and
+lowers the rest, so what it must do is rank: under "the cars approaching us" an approaching
+car's centre cell above every other car's. For the grammar's motion prompts of the
+counterfactual pairs on a trained run's val frames
+(:func:`~t2r_plugin.evaluation.functional.prompt_following.counterfactual_prompts`), this
+prints per motion value the share of (referent, other object of the asked class) pairs of a
+frame in which the referent's centre cell gets the larger output:
+
+* ``prior``: the prior's output as trained;
+* ``motion term``: the prior with its place, content and quantity coefficient layers zeroed
+  (what its motion coefficients alone rank);
+* ``linear ceiling``: a logistic regression (one value against the rest, standardised
+  channels, L2 1e-3) fitted on the prior's own radar motion map
+  (:func:`~t2r_plugin.models.layers.radar_motion.radar_motion_map`, its options) at the centre
+  cells of the training frames' objects: what a linear read-out of those channels can rank.
+
+    python benchmarks/motion_ranking.py DIR/ggf-php-motion3-ext7 DIR/data --seed 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import time
+from pathlib import Path
+from typing import Dict, List, Sequence, Tuple
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import SENSOR, machine_info, trained_run, write_json  # noqa: E402
+
+MOTIONS = ('approaching', 'moving_away', 'crossing', 'stationary')
+#: Coefficient layers zeroed for the motion term alone (the words' place rows too).
+NON_MOTION_LAYERS = ('w_place', 'w_content', 'w_quantity', 'quantity_coefficients')
+
+
+def frame_ids(data_root: str, split: str, limit: int) -> List[int]:
+    """The first ``limit`` frame indices of a split of the synthetic set."""
+    with open(Path(data_root) / SENSOR / 'ImageSets' / f'{split}.txt') as f:
+        return [int(line) for line in f if line.strip()][:limit]
+
+
+def centre_cell(obj, pcr: Sequence[float], height: int, width: int):
+    """``(row, col)`` of an object's BEV centre on the map, or None outside it."""
+    col = int(np.floor((obj.x - pcr[0]) / (pcr[3] - pcr[0]) * width))
+    row = int(np.floor((obj.y - pcr[1]) / (pcr[4] - pcr[1]) * height))
+    return (row, col) if 0 <= row < height and 0 <= col < width else None
+
+
+def in_range(points: np.ndarray, pcr: Sequence[float]) -> torch.Tensor:
+    """The points inside the range (as the pipeline's range filter keeps them)."""
+    p = torch.from_numpy(np.asarray(points, dtype=np.float32))
+    keep = torch.ones(len(p), dtype=torch.bool)
+    for axis in range(3):
+        keep &= (p[:, axis] >= pcr[axis]) & (p[:, axis] < pcr[axis + 3])
+    return p[keep]
+
+
+def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
+    """A standardised logistic regression ``y ~ x`` (full-batch L-BFGS); returns its logit."""
+    xt = torch.from_numpy(x).double()
+    mean, std = xt.mean(0), xt.std(0).clamp(min=1e-6)
+    z = (xt - mean) / std
+    w = torch.zeros(z.shape[1] + 1, dtype=torch.float64, requires_grad=True)
+    target = torch.from_numpy(y.astype(np.float64))
+    opt = torch.optim.LBFGS([w], max_iter=500, line_search_fn='strong_wolfe')
+
+    def closure():
+        opt.zero_grad()
+        logits = z @ w[:-1] + w[-1]
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, target)
+        loss = loss + l2 * (w[:-1] ** 2).sum()
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    weights = w.detach()
+    return lambda f: float(
+        ((torch.from_numpy(f).double() - mean) / std) @ weights[:-1] + weights[-1]
+    )
+
+
+def pair_accuracy(
+    records: Sequence[Tuple[str, List[int], Dict[int, float]]],
+) -> Dict[str, Tuple[float, int]]:
+    """Per motion value ``(share of (referent, other) pairs ranked right, pairs)``."""
+    right = {m: 0 for m in MOTIONS}
+    total = {m: 0 for m in MOTIONS}
+    for value, referents, scores in records:
+        for r in (i for i in scores if i in referents):
+            for o in (i for i in scores if i not in referents):
+                right[value] += scores[r] > scores[o]
+                total[value] += 1
+    return {m: (right[m] / total[m] if total[m] else float('nan'), total[m]) for m in MOTIONS}
+
+
+def main() -> None:
+    from mmengine.config import Config
+
+    from t2r_plugin.apis import Talk2RadarInferencer
+    from t2r_plugin.datasets.synthetic import synthesize_frame
+    from t2r_plugin.evaluation.functional.prompt_following import counterfactual_prompts
+    from t2r_plugin.models.layers.radar_motion import radar_motion_map
+
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('run', help='a trained run folder (config + iter_*.pth) with a prior')
+    parser.add_argument('data_root', help="the run's synthetic set (prompt_following's data/)")
+    parser.add_argument('--seed', type=int, default=0, help="the set's seed")
+    parser.add_argument('--prompt-sampling', default='contrastive')
+    parser.add_argument('--val-frames', type=int, default=90)
+    parser.add_argument('--train-frames', type=int, default=360)
+    parser.add_argument('--out', type=Path, default=None, help='results folder')
+    args = parser.parse_args()
+    t0 = time.time()
+    config, checkpoint = trained_run(args.run)
+    cfg = Config.fromfile(config)
+    prior_cfg = cfg.model.get('heatmap_prior')
+    if not prior_cfg or not prior_cfg.get('motion_map'):
+        raise SystemExit(f'{config}: the model has no heatmap_prior with a motion_map')
+    inferencer = Talk2RadarInferencer(cfg, checkpoint, device='cpu')
+    prior = inferencer.model.heatmap_prior
+    trained = copy.deepcopy(prior.state_dict())
+    pcr = list(prior.point_cloud_range)
+
+    def frame(index):
+        return synthesize_frame(
+            index,
+            seed=args.seed,
+            sensor=SENSOR,
+            prompts_per_frame=3,
+            prompt_sampling=args.prompt_sampling,
+        )
+
+    def motion_only() -> None:
+        prior.load_state_dict(trained)
+        with torch.no_grad():
+            for name in NON_MOTION_LAYERS:
+                layer = getattr(prior, name, None)
+                if layer is not None:
+                    layer.weight.zero_()
+                    if getattr(layer, 'bias', None) is not None:
+                        layer.bias.zero_()
+            if getattr(prior, 'word_coefficients', None) is not None:
+                rows = prior.word_coefficients.weight.view(
+                    -1, prior.num_coef, prior.num_position + prior.num_motion
+                )
+                rows[:, :, : prior.num_position] = 0
+
+    outputs: List[torch.Tensor] = []
+    prior.register_forward_hook(lambda module, inputs, out: outputs.append(out.detach()))
+    names = inferencer.class_names
+    records = {'prior': [], 'motion term': []}
+    val_frames = []
+    rng = np.random.default_rng(args.seed)
+    for index in frame_ids(args.data_root, 'val', args.val_frames):
+        fr = frame(index)
+        objects = [o.kinematics for o in fr.objects]
+        prompts = [
+            p
+            for p in counterfactual_prompts(objects, rng).prompts
+            if p.attribute == 'motion' and p.wording == 'grammar'
+        ]
+        if not prompts:
+            continue
+        val_frames.append((fr, objects, prompts))
+        path = Path(args.data_root) / SENSOR / 'training' / 'velodyne' / f'{index:05d}.bin'
+        for key in records:
+            prior.load_state_dict(trained) if key == 'prior' else motion_only()
+            outputs.clear()
+            inferencer(str(path), [p.text for p in prompts])
+            for p, out in zip(prompts, torch.cat(outputs)):
+                channel = names.index(p.category)
+                scores = {}
+                for i, o in enumerate(objects):
+                    cell = centre_cell(o, pcr, out.shape[1], out.shape[2])
+                    if o.category == p.category and cell is not None:
+                        scores[i] = float(out[channel, cell[0], cell[1]])
+                records[key].append((p.value, p.referents, scores))
+    height, width = outputs[0].shape[-2:]
+    options = {k: v for k, v in prior.motion_map.items()}
+
+    def motion_features(fr):
+        return radar_motion_map([in_range(fr.points, pcr)], pcr, height, width, **options)[0]
+
+    feats, labels = [], []
+    for index in frame_ids(args.data_root, 'train', args.train_frames):
+        fr = frame(index)
+        m = motion_features(fr)
+        for o in fr.objects:
+            cell = centre_cell(o.kinematics, pcr, height, width)
+            if cell is not None:
+                feats.append(m[:, cell[0], cell[1]].numpy())
+                labels.append(MOTIONS.index(o.kinematics.motion))
+    feats, labels = np.array(feats), np.array(labels)
+    scorers = {m: fit_logistic(feats, labels == k) for k, m in enumerate(MOTIONS)}
+    records['linear ceiling'] = []
+    for fr, objects, prompts in val_frames:
+        m = motion_features(fr)
+        for p in prompts:
+            scores = {}
+            for i, o in enumerate(objects):
+                cell = centre_cell(o, pcr, height, width)
+                if o.category == p.category and cell is not None:
+                    scores[i] = scorers[p.value](m[:, cell[0], cell[1]].numpy())
+            records['linear ceiling'].append((p.value, p.referents, scores))
+    table = {key: pair_accuracy(recs) for key, recs in records.items()}
+    print(f'{"motion value":14s}{"pairs":>7s}' + ''.join(f'{k:>16s}' for k in table))
+    for m in MOTIONS:
+        pairs = table['prior'][m][1]
+        print(f'{m:14s}{pairs:7d}' + ''.join(f'{table[k][m][0]:16.3f}' for k in table))
+    path = write_json(
+        'motion_ranking',
+        dict(
+            machine=machine_info('cpu'),
+            settings=dict(
+                run=args.run,
+                checkpoint=checkpoint,
+                seed=args.seed,
+                val_frames=args.val_frames,
+                train_frames=args.train_frames,
+                fitted_objects=len(labels),
+            ),
+            pair_accuracy={
+                k: {m: dict(accuracy=a, pairs=n) for m, (a, n) in v.items()}
+                for k, v in table.items()
+            },
+            seconds=time.time() - t0,
+        ),
+        args.out,
+    )
+    print(f'wrote {path}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,49 @@
+"""The helpers of benchmarks/motion_ranking.py: pair accuracy and the linear ceiling's fit."""
+
+import importlib.util
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from tests import REPO
+
+BENCHMARKS = REPO / 'benchmarks'
+
+
+@pytest.fixture(scope='module')
+def bench():
+    sys.path.insert(0, str(BENCHMARKS))  # the benchmark imports its sibling `common`
+    try:
+        spec = importlib.util.spec_from_file_location(
+            'motion_ranking', BENCHMARKS / 'motion_ranking.py'
+        )
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    return module
+
+
+def test_pair_accuracy_counts_referent_over_other_pairs(bench):
+    records = [
+        ('approaching', [0], {0: 2.0, 1: 1.0, 2: 3.0}),  # 1 of 2 pairs right
+        ('approaching', [0, 1], {0: 1.0, 1: 0.5, 2: 0.0}),  # 2 of 2
+        ('crossing', [0], {0: 1.0}),  # no other object: no pair
+    ]
+    acc = bench.pair_accuracy(records)
+    assert acc['approaching'] == (0.75, 4)
+    assert math.isnan(acc['crossing'][0]) and acc['crossing'][1] == 0
+
+
+def test_the_linear_ceiling_separates_a_separable_channel(bench):
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(200, 3)) * np.array([1.0, 10.0, 0.1])
+    y = x[:, 1] > 2.0  # decided by the second channel alone, whatever its scale
+    score = bench.fit_logistic(x, y)
+    s = np.array([score(row) for row in x])
+    assert np.mean((s > 0) == y) > 0.98
+    # without that channel the same scorer is no better than the base rate
+    blind = np.array([score(row * np.array([1.0, 0.0, 1.0])) for row in x])
+    assert np.mean((blind > 0) == y) < 0.9

@@ -1,0 +1,63 @@
+"""Variants of benchmarks/prompt_following.py whose training data differ from the demo's: with
+``all_distractors`` every object of a frame that a prompt leaves out is a distractor (the
+synthetic set's own ``label_2`` holds only the first prompt's referents)."""
+
+import importlib.util
+import sys
+
+import pytest
+from mmdet3d.registry import DATASETS
+from mmengine.registry import init_default_scope
+
+import t2r_plugin  # noqa: F401  (registration)
+from t2r_plugin.datasets.distractors import _object_key
+from t2r_plugin.io.safe_load import load_info_file
+from tests import REPO
+
+BENCHMARKS = REPO / 'benchmarks'
+
+
+@pytest.fixture(scope='module')
+def bench():
+    sys.path.insert(0, str(BENCHMARKS))  # the benchmark imports its sibling `common`
+    try:
+        spec = importlib.util.spec_from_file_location(
+            'prompt_following', BENCHMARKS / 'prompt_following.py'
+        )
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    return module
+
+
+def _train_set(bench, variant, root):
+    cfg = bench.variant_config(variant, root, str(REPO / 'unused'), 4, 3, None)
+    ds_cfg = cfg.train_dataloader.dataset
+    ds_cfg.data_root = root
+    init_default_scope('mmdet3d')
+    return DATASETS.build(ds_cfg)
+
+
+def test_every_object_infos_hold_every_referent_and_more(bench, tmp_path):
+    root = str(tmp_path / 'data')
+    bench.make_synthetic_set(root, 12, seed=3, prompt_sampling='contrastive')
+    path = bench.every_object_infos(root, 3)
+    assert path == bench.every_object_infos(root, 3)  # written once
+    frames = {f['frame_id']: f['instances'] for f in load_info_file(path)['data_list']}
+    samples = load_info_file(f'{root}/{bench.SENSOR}/talk2radar_infos_train.pkl')['data_list']
+    keys = {fid: {_object_key(i) for i in objs} for fid, objs in frames.items()}
+    for s in samples:  # the same scenes: every referent is one of the frame's objects
+        assert {_object_key(i) for i in s['instances']} <= keys[s['frame_id']]
+    assert sum(map(len, frames.values())) > len(
+        {(s['frame_id'], _object_key(i)) for s in samples for i in s['instances']}
+    )  # objects no prompt names
+    plain = _train_set(bench, 'ggf-php-motion3-ext7-rank', root)
+    every = _train_set(bench, 'ggf-php-motion3-ext7-rank-all', root)
+    count = lambda ds: sum(len(ds.get_data_info(i)['distractors']) for i in range(len(ds)))  # noqa: E731
+    assert count(every) > count(plain)
+    for i in range(len(every)):
+        info = every.get_data_info(i)
+        own = {_object_key(r) for r in info['instances']}
+        assert not own & {_object_key(d) for d in info['distractors']}
+        assert len(info['instances']) + len(info['distractors']) == len(frames[info['frame_id']])
