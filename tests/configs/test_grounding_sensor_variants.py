@@ -2,9 +2,6 @@
 the data it says (radar, LiDAR, both), every pipeline gives the model what it reads, and the
 dropped-sensor val infos lack exactly that sensor."""
 
-import importlib.util
-import sys
-
 import pytest
 import torch
 from mmdet3d.registry import DATASETS, MODELS
@@ -12,25 +9,12 @@ from mmengine.registry import init_default_scope
 
 import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.io.safe_load import load_info_file
-from tests import REPO
-
-BENCHMARKS = REPO / 'benchmarks'
-
-
-def _module(name):
-    sys.path.insert(0, str(BENCHMARKS))  # the benchmark imports its sibling `common`
-    try:
-        spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f'{name}.py')
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
+from tests.configs._benchmarks import load_benchmark
 
 
 @pytest.fixture(scope='module')
 def bench():
-    return _module('grounding')
+    return load_benchmark('grounding')
 
 
 @pytest.fixture(scope='module')

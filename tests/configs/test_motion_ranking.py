@@ -1,29 +1,16 @@
 """The helpers of benchmarks/motion_ranking.py: pair accuracy and the linear ceiling's fit."""
 
-import importlib.util
 import math
-import sys
 
 import numpy as np
 import pytest
 
-from tests import REPO
-
-BENCHMARKS = REPO / 'benchmarks'
+from tests.configs._benchmarks import load_benchmark
 
 
 @pytest.fixture(scope='module')
 def bench():
-    sys.path.insert(0, str(BENCHMARKS))  # the benchmark imports its sibling `common`
-    try:
-        spec = importlib.util.spec_from_file_location(
-            'motion_ranking', BENCHMARKS / 'motion_ranking.py'
-        )
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
+    return load_benchmark('motion_ranking')
 
 
 def test_pair_accuracy_counts_referent_over_other_pairs(bench):

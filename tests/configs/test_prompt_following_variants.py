@@ -2,9 +2,6 @@
 ``all_distractors`` every object of a frame that a prompt leaves out is a distractor (the
 synthetic set's own ``label_2`` holds only the first prompt's referents)."""
 
-import importlib.util
-import sys
-
 import pytest
 from mmdet3d.registry import DATASETS
 from mmengine.registry import init_default_scope
@@ -13,22 +10,12 @@ import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.datasets.distractors import _object_key
 from t2r_plugin.io.safe_load import load_info_file
 from tests import REPO
-
-BENCHMARKS = REPO / 'benchmarks'
+from tests.configs._benchmarks import load_benchmark
 
 
 @pytest.fixture(scope='module')
 def bench():
-    sys.path.insert(0, str(BENCHMARKS))  # the benchmark imports its sibling `common`
-    try:
-        spec = importlib.util.spec_from_file_location(
-            'prompt_following', BENCHMARKS / 'prompt_following.py'
-        )
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(BENCHMARKS))
-    return module
+    return load_benchmark('prompt_following')
 
 
 def _train_set(bench, variant, root):
