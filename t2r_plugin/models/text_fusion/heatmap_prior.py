@@ -219,9 +219,11 @@ class PromptHeatmapPrior(BaseModule):
             without both gives no pair). A relative prior only has to rank a frame's objects,
             and the summed heatmap's losses teach that weakly: at demo size the trained
             3 x 3 / 7 x 7 form put an "approaching" referent above the class's other objects
-            of its frame in 72 % of pairs, where a logistic regression on the same motion
-            channels reaches an AUC of 0.99. Not with ``'gate'`` (its output carries no
-            gradient). 0: off.
+            of its frame in 72 % of pairs, a logistic regression on its own motion channels
+            in 100 % (``benchmarks/motion_ranking.py``). With weight 1 (the mean of three
+            demo-size seeds, docs/prompt_following.md) side and depth rose to +0.88 / +0.90,
+            motion stayed at +0.48. Not with ``'gate'`` (its output carries no gradient).
+            0: off.
         test_scale (float, optional): In eval mode only, the output times this (0: the head's
             answer alone; below 1 a milder prior: on the demo-size 3 x 3 / 7 x 7 relative form,
             0.5 raised the EAA mAP from 18.93 to 23.41 and lowered the side contrast from
