@@ -132,24 +132,20 @@ VARIANTS = {
         )
     },
     # with a pairwise ranking loss of the prior's output at the referents over the distractors
-    'ggf-php-motion3-ext7-rank': dict(
-        config='php',
-        prior=dict(
-            motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), rank_loss_weight=1.0
-        ),
-    ),
-    # ... with every object of the frame the prompt leaves out as a distractor (the frame's
-    # other prompts name only the counterfactual partner: crossing <-> stationary)
+    # (weight 1 or 4), and with every object of the frame the prompt leaves out as a
+    # distractor (-all; the frame's other prompts name only the counterfactual partner:
+    # crossing <-> stationary)
     **{
-        f'ggf-php-motion3-ext7-rank{w}-all'.replace('rank1-', 'rank-'): dict(
+        f'ggf-php-motion3-ext7-rank{w}{"-all" if every else ""}'.replace('rank1', 'rank'): dict(
             config='php',
             prior=dict(
                 motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
                 rank_loss_weight=float(w),
             ),
-            all_distractors=True,
+            **(dict(all_distractors=True) if every else {}),
         )
         for w in (1, 4)
+        for every in (False, True)
     },
     # ... and the motion coefficients (and the words' own rows) at 5x the prior's 5x
     'ggf-php-motion3-ext7-rank-all-motion-lr5': dict(
