@@ -42,8 +42,11 @@ NON_MOTION_LAYERS = ('w_place', 'w_content', 'w_quantity', 'quantity_coefficient
 
 def frame_ids(data_root: str, split: str, limit: int) -> List[int]:
     """The first ``limit`` frame indices of a split of the synthetic set."""
-    with open(Path(data_root) / SENSOR / 'ImageSets' / f'{split}.txt') as f:
-        return [int(line) for line in f if line.strip()][:limit]
+    from t2r_plugin.io.vod_release import read_split
+
+    return [
+        int(f) for f in read_split(str(Path(data_root) / SENSOR / 'ImageSets' / f'{split}.txt'))
+    ][:limit]
 
 
 def centre_cell(obj, pcr: Sequence[float], height: int, width: int):
@@ -54,12 +57,11 @@ def centre_cell(obj, pcr: Sequence[float], height: int, width: int):
 
 
 def in_range(points: np.ndarray, pcr: Sequence[float]) -> torch.Tensor:
-    """The points inside the range (as the pipeline's range filter keeps them)."""
+    """The points inside the range, as the pipeline's ``PointsRangeFilter`` keeps them."""
+    from mmdet3d.structures import LiDARPoints
+
     p = torch.from_numpy(np.asarray(points, dtype=np.float32))
-    keep = torch.ones(len(p), dtype=torch.bool)
-    for axis in range(3):
-        keep &= (p[:, axis] >= pcr[axis]) & (p[:, axis] < pcr[axis + 3])
-    return p[keep]
+    return p[LiDARPoints(p, points_dim=p.shape[1]).in_range_3d(list(pcr))]
 
 
 def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):

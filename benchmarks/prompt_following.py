@@ -302,15 +302,16 @@ def every_object_infos(data_root: str, seed: int) -> str:
     from t2r_plugin.datasets.synthetic import generate_dataset
     from t2r_plugin.datasets.vod_converter import create_info_files, info_file_name
     from t2r_plugin.io.outputs import replace_dir
+    from t2r_plugin.io.vod_release import read_split
 
     root = osp.abspath(data_root).rstrip('/') + '-every-object'
     infos = osp.join(root, SENSOR, info_file_name('train', with_prompts=False))
     if osp.isfile(infos):
         return infos
-    frames = 0
-    for split in ('train', 'val', 'test'):
-        with open(osp.join(data_root, SENSOR, 'ImageSets', f'{split}.txt')) as f:
-            frames += sum(1 for line in f if line.strip())
+    frames = sum(
+        len(read_split(osp.join(data_root, SENSOR, 'ImageSets', f'{split}.txt')))
+        for split in ('train', 'val', 'test')
+    )
     with replace_dir(root) as tmp:
         generate_dataset(tmp, num_frames=frames, seed=seed, sensor=SENSOR, prompts=False)
         create_info_files(

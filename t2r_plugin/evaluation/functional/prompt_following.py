@@ -559,6 +559,19 @@ def _answer_counts(
     )
 
 
+def _table(
+    names: Sequence[str], title: str, width: int, rows: Iterable[Tuple[str, List[str]]]
+) -> List[str]:
+    """Table lines: a head of the model names, then ``(label, one cell per model)`` rows."""
+    col = max(14, *(len(n) + 2 for n in names))
+    head = f'{title:<{width}}' + ''.join(f'{n:>{col}}' for n in names)
+    lines = [head, '-' * len(head)]
+    lines.extend(
+        f'{label:<{width}}' + ''.join(c.rjust(col) for c in cells) for label, cells in rows
+    )
+    return lines
+
+
 def _attribute_table(
     summaries: Dict[str, Dict], wording: str, title: str, width: int, cell, label
 ) -> List[str]:
@@ -567,14 +580,12 @@ def _attribute_table(
     Each row is ``label(the first model's figures)`` and ``cell(figures)`` of every model.
     """
     names = list(summaries)
-    col = max(14, *(len(n) + 2 for n in names))
-    head = f'{title + " (" + wording + ")":<{width}}' + ''.join(f'{n:>{col}}' for n in names)
-    lines = [head, '-' * len(head)]
+    rows = []
     for attribute in ATTRIBUTES:
-        cells = ''.join(cell(summaries[n][wording][attribute]).rjust(col) for n in names)
         first = summaries[names[0]][wording][attribute] if names else {}
-        lines.append(f'{attribute + " (" + label(first) + ")":<{width}}' + cells)
-    return lines
+        cells = [cell(summaries[n][wording][attribute]) for n in names]
+        rows.append((f'{attribute} ({label(first)})', cells))
+    return _table(names, f'{title} ({wording})', width, rows)
 
 
 def format_contrasts(summaries: Dict[str, Dict], wording: str = 'grammar') -> List[str]:
@@ -606,25 +617,19 @@ def format_pair_contrasts(
 ) -> List[str]:
     """Table lines: one row per ordered value pair of ``attribute``, every model's contrast."""
     names = list(summaries)
-    col = max(14, *(len(n) + 2 for n in names))
-    head = f'{attribute + " by pair (" + wording + ")":<34}' + ''.join(f'{n:>{col}}' for n in names)
-    lines = [head, '-' * len(head)]
+    by_pair = {n: summaries[n][wording][attribute].get('by_pair', {}) for n in names}
     pairs: Dict[str, int] = {}
-    for n in names:
-        for key, fig in summaries[n][wording][attribute].get('by_pair', {}).items():
+    for figures in by_pair.values():
+        for key, fig in figures.items():
             pairs.setdefault(key, fig['pairs'])
-    for key, count in pairs.items():
-        cells = ''.join(
-            _fmt(
-                summaries[n][wording][attribute]
-                .get('by_pair', {})
-                .get(key, {})
-                .get('contrast', math.nan)
-            ).rjust(col)
-            for n in names
+    rows = [
+        (
+            f'{key} ({count})',
+            [_fmt(by_pair[n].get(key, {}).get('contrast', math.nan)) for n in names],
         )
-        lines.append(f'{key + " (" + str(count) + ")":<34}' + cells)
-    return lines
+        for key, count in pairs.items()
+    ]
+    return _table(names, f'{attribute} by pair ({wording})', 34, rows)
 
 
 def _fmt(v: float) -> str:
