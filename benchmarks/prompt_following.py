@@ -147,6 +147,32 @@ VARIANTS = {
         for w in (1, 4)
         for every in (False, True)
     },
+    # the motion term reading standardised channels (their mean and variance over the cells
+    # with radar points), without and with the rank loss
+    **{
+        f'ggf-php-motion3-ext7{rank}-std': dict(
+            config='php',
+            prior=dict(
+                motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
+                standardize_motion=True,
+                rank_loss_weight=weight,
+            ),
+        )
+        for rank, weight in (('', 0.0), ('-rank', 1.0))
+    },
+    # a further motion term fitted in closed form: per word, the discriminant of the motion
+    # channels at the training prompts' referents against their distractors
+    **{
+        f'ggf-php-motion3-ext7{rank}-disc': dict(
+            config='php',
+            prior=dict(
+                motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
+                motion_discriminant=dict(shrinkage=5.0, ridge=0.1),
+                rank_loss_weight=weight,
+            ),
+        )
+        for rank, weight in (('', 0.0), ('-rank', 1.0))
+    },
     # ... and the motion coefficients (and the words' own rows) at 5x the prior's 5x
     'ggf-php-motion3-ext7-rank-all-motion-lr5': dict(
         config='php',

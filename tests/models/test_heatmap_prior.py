@@ -10,6 +10,7 @@ from torch import nn
 
 import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.models import TextFeatures
+from t2r_plugin.models.layers.radar_motion import radar_motion_map
 from t2r_plugin.models.text_fusion import PromptHeatmapPrior
 from t2r_plugin.models.text_fusion.heatmap_prior import hashed_word_ids
 from t2r_plugin.testing import (
@@ -137,6 +138,7 @@ def test_word_table_reads_the_prompts_words():
         (dict(gate_negatives=0), 'gate_negatives'),
         (dict(gate_power=0.0), 'gate_power'),
         (dict(test_scale=-1.0), 'test_scale must be >= 0'),
+        (dict(standardize_motion=True), 'standardize_motion needs motion_map'),
         (dict(loss_weight=0.0, detach_head=True), 'detach_head needs base_loss_weight > 0'),
         (
             dict(
@@ -454,10 +456,12 @@ def test_quantity_steps_move_the_answer_between_depth_bands_they_never_saw():
         prior(x, text)
 
 
-def test_motion_map_moves_the_answer_between_approaching_and_moving_away():
+@pytest.mark.parametrize('standardize', [False, True])
+def test_motion_map_moves_the_answer_between_approaching_and_moving_away(standardize):
     """Two objects alike in every feature and mirrored in position, one approaching (Doppler
-    -4 m/s), one moving away (+4 m/s): with the radar motion map, "approaching" picks the
-    first and "moving away" the second; without the points it is a clear error."""
+    -4 m/s), one moving away (+4 m/s): with the radar motion map (raw or standardised),
+    "approaching" picks the first and "moving away" the second; without the points it is a
+    clear error."""
     torch.manual_seed(0)
     c, h, w = 8, 16, 16
     a, b = (12, 8), (3, 8)  # rows along y: y = +9.6 m and -9.6 m, x = 27.2 m
@@ -476,7 +480,12 @@ def test_motion_map_moves_the_answer_between_approaching_and_moving_away():
         return pts
 
     frame = torch.cat([cloud(9.6, -4.0), cloud(-9.6, 4.0)])
-    prior = build(n=1, motion_map=dict(kernel=3), norm_cfg=dict(type='GN', num_groups=1))
+    prior = build(
+        n=1,
+        motion_map=dict(kernel=3),
+        standardize_motion=standardize,
+        norm_cfg=dict(type='GN', num_groups=1),
+    )
     for layer in (prior.w_place, prior.w_content):  # the motion terms only
         layer.requires_grad_(False)
     prompts = ['the cars approaching us', 'the cars moving away from us']
@@ -487,6 +496,55 @@ def test_motion_map_moves_the_answer_between_approaching_and_moving_away():
         prior(x, text, prompts)
     with pytest.raises(ValueError, match='cloud 0 has shape'):
         prior(x, text, prompts, [torch.zeros(3, 4), torch.zeros(3, 4)])
+
+
+def test_standardised_motion_channels_are_read_over_the_cells_with_points():
+    """``standardize_motion=True``: the motion term reads every channel less its mean over
+    the cells whose windows hold a point, over its standard deviation there (the batch's in
+    training, the running statistics in eval); cells without points add nothing."""
+    torch.manual_seed(0)
+    kw = dict(n=1, motion_map=dict(kernel=3, extremes=True, extremes_kernel=5))
+    prior = build(standardize_motion=True, **kw)
+    m = prior.num_motion
+    coef = torch.randn(m)
+    prior.w_motion.bias.data.copy_(coef)  # every prompt's motion coefficients: coef
+    clouds = []
+    for y, v in ((5.0, -4.0), (-8.0, 3.0)):
+        pts = torch.zeros(8, 7)
+        pts[:, 0], pts[:, 1] = 20.0 + torch.linspace(-1, 1, 8), y
+        pts[:, 5] = v + torch.linspace(-0.5, 0.5, 8)
+        pts[:, 6] = -(torch.arange(8) % 4).float()
+        clouds.append(pts)
+    x = torch.randn(2, 8, 16, 16)
+    text = random_text_features(2)
+    raw = radar_motion_map(clouds, PCR, 16, 16, **kw['motion_map'], velocity_scale=5.0)
+    occupied = (raw != 0).any(1)
+    cells = raw.permute(0, 2, 3, 1)[occupied]
+    assert 10 < cells.shape[0] < 2 * 16 * 16  # some cells with points, most without
+
+    def expected(mean, var):
+        z = torch.zeros_like(raw.permute(0, 2, 3, 1))
+        z[occupied] = (cells - mean) / torch.sqrt(var + prior.motion_norm.eps)
+        return torch.einsum('m,bhwm->bhw', coef, z)[:, None] / m**0.5
+
+    prior.train()
+    bias = prior(x, text, None, clouds)
+    batch_var = cells.var(0, unbiased=False)
+    torch.testing.assert_close(bias, expected(cells.mean(0), batch_var), atol=1e-4, rtol=1e-4)
+    assert not bias[~occupied[:, None]].any()
+    running = prior.motion_norm
+    assert running.num_batches_tracked == 1 and running.running_mean.abs().sum() > 0
+    prior.eval()
+    with torch.no_grad():
+        bias = prior(x, text, None, clouds)
+    torch.testing.assert_close(
+        bias, expected(running.running_mean, running.running_var), atol=1e-4, rtol=1e-4
+    )
+    # the same coefficients on the raw channels give another map
+    plain = build(**kw).eval()
+    plain.w_motion.bias.data.copy_(coef)
+    with torch.no_grad():
+        assert not torch.allclose(plain(x, text, None, clouds), bias, atol=1e-2)
 
 
 def test_the_motion_map_s_extremes_are_read_by_the_prompt_and_by_the_speed_steps():

@@ -271,6 +271,7 @@ class TextConditionedMixin:
         self._prior_biases = None
         self._prior_bases = None
         self._prior_gate_logits = None
+        self._prior_motion_observation = None
         head.register_forward_hook(self._add_heatmap_prior)
 
     def _add_heatmap_prior(self, module: nn.Module, args: tuple, output):
@@ -310,10 +311,13 @@ class TextConditionedMixin:
             )
             if lvl == 0:  # the level the prior's losses score
                 gate_logits = getattr(prior, 'last_gate_logits', None)
+                observation = getattr(prior, 'last_motion_observation', None)
             prior.last_gate_logits = None  # no graph kept on the module (deepcopy, EMA)
+            prior.last_motion_observation = None
         if self.training:  # for the prior's own losses and the head's before it (`_prior_losses`)
             self._prior_biases = biases
             self._prior_gate_logits = gate_logits
+            self._prior_motion_observation = observation
             self._prior_bases = [levels[0]['heatmap'] for levels in output]
         # with detach_head the sum's losses train the prior only (the head: its loss before it)
         detach = self.training and bool(getattr(prior, 'detach_head', False))
@@ -497,9 +501,9 @@ class TextConditionedMixin:
             return heatmaps.sum() * 0.0
         return nn.functional.binary_cross_entropy_with_logits(logits, targets)
 
-    @staticmethod
+    @classmethod
     def _at_object_centres(
-        maps: Tensor, referents: list, distractors: list, train_cfg: dict
+        cls, maps: Tensor, referents: list, distractors: list, train_cfg: dict
     ) -> Tuple[Optional[Tensor], Optional[Tensor]]:
         """The values of ``maps`` at the referents' and distractors' centre cells.
 
@@ -515,27 +519,59 @@ class TextConditionedMixin:
             class's channel (objects outside the grid left out), and ``(M,)`` targets: 1 for a
             referent, 0 for a distractor; ``(None, None)`` if there is no object.
         """
-        x0, y0 = float(train_cfg['point_cloud_range'][0]), float(train_cfg['point_cloud_range'][1])
-        cell_x = float(train_cfg['voxel_size'][0]) * train_cfg['out_size_factor']
-        cell_y = float(train_cfg['voxel_size'][1]) * train_cfg['out_size_factor']
         _, channels, height, width = maps.shape
         values, targets = [], []
         for k, groups in enumerate(zip(referents, distractors)):
             for target, gt in zip((1.0, 0.0), groups):
                 if len(gt) == 0:
                     continue
-                centre = gt.bboxes_3d.gravity_center.to(maps.device)
-                # the cell the head's targets put the object's peak in (CenterHead.get_targets)
-                col = ((centre[:, 0] - x0) / cell_x).floor().long()
-                row = ((centre[:, 1] - y0) / cell_y).floor().long()
-                label = gt.labels_3d.to(maps.device).long()
-                inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
-                inside &= (label >= 0) & (label < channels)
+                row, col, label = cls._object_cells(gt, train_cfg, height, width, maps.device)
+                inside = (label >= 0) & (label < channels)
                 values.append(maps[k, label[inside], row[inside], col[inside]])
                 targets.append(torch.full_like(values[-1], target))
         if not values:
             return None, None
         return torch.cat(values), torch.cat(targets)
+
+    @staticmethod
+    def _object_cells(
+        gt, train_cfg: dict, height: int, width: int, device: torch.device
+    ) -> Tuple[Tensor, Tensor, Tensor]:
+        """Rows, columns and labels ``(M,)`` of the objects' centre cells inside the grid.
+
+        The cell the head's targets put an object's peak in (``CenterHead.get_targets``: the
+        floor of its centre over the cell size); objects outside the grid are left out.
+        """
+        x0, y0 = float(train_cfg['point_cloud_range'][0]), float(train_cfg['point_cloud_range'][1])
+        cell_x = float(train_cfg['voxel_size'][0]) * train_cfg['out_size_factor']
+        cell_y = float(train_cfg['voxel_size'][1]) * train_cfg['out_size_factor']
+        centre = gt.bboxes_3d.gravity_center.to(device)
+        col = ((centre[:, 0] - x0) / cell_x).floor().long()
+        row = ((centre[:, 1] - y0) / cell_y).floor().long()
+        label = gt.labels_3d.to(device).long()
+        inside = (col >= 0) & (col < width) & (row >= 0) & (row < height)
+        return row[inside], col[inside], label[inside]
+
+    def _observe_motion(self, referents: list, distractors: list) -> None:
+        """Add the batch's motion channels at its objects' centre cells to the statistics.
+
+        The referents' and the distractors' cells of each sample, to the heatmap prior's
+        ``motion_discriminant`` (with the sample's prompt's word ids).
+        """
+        observation, self._prior_motion_observation = self._prior_motion_observation, None
+        if observation is None:
+            raise RuntimeError(f'{type(self).__name__}: the heatmap prior ran no motion map')
+        motion, word_ids = observation
+        _, _, height, width = motion.shape
+        train_cfg = self._prior_head.train_cfg
+        cells = []
+        for group in (referents, distractors):
+            per_sample = []
+            for k, gt in enumerate(group):
+                row, col, _ = self._object_cells(gt, train_cfg, height, width, motion.device)
+                per_sample.append(motion[k][:, row, col].T)
+            cells.append(per_sample)
+        self.heatmap_prior.motion_discriminant.observe(word_ids, *cells)
 
     def _prior_losses(
         self, batch_data_samples: List[Det3DDataSample], distractors: Optional[list] = None
@@ -567,6 +603,11 @@ class TextConditionedMixin:
         biases, self._prior_biases = self._prior_biases, None
         bases, self._prior_bases = self._prior_bases, None
         gate, self._prior_gate_logits = self._prior_gate_logits, None
+        gts = [s.gt_instances_3d for s in batch_data_samples]
+        if getattr(prior, 'motion_discriminant', None) is not None:
+            self._observe_motion(
+                gts, distractors if distractors is not None else [gt[:0] for gt in gts]
+            )
         weights = dict(prior=prior.loss_weight, base=getattr(prior, 'base_loss_weight', 0.0))
         gate_weight = getattr(prior, 'gate_loss_weight', 0.0)
         rank_weight = getattr(prior, 'rank_loss_weight', 0.0)
@@ -575,7 +616,6 @@ class TextConditionedMixin:
         if biases is None:
             raise RuntimeError(f'{type(self).__name__}: the head ran no heatmap prior')
         head = self._prior_head
-        gts = [s.gt_instances_3d for s in batch_data_samples]
         losses = {}
         if rank_weight > 0:
             losses['loss_prior_rank'] = rank_weight * self._rank_loss(

@@ -62,6 +62,7 @@ from torch.nn import functional as F
 from ..layers.bev_position import BEVPositionEncoder
 from ..layers.radar_motion import NUM_MOTION_CHANNELS, motion_channels, radar_motion_map
 from ..text_encoders import TextFeatures
+from .motion_discriminant import WordMotionDiscriminant
 from .quantities import prompt_quantities
 
 __all__ = ['COEFFICIENT_LAYERS', 'PromptHeatmapPrior', 'SUPPRESS_MODES', 'hashed_word_ids']
@@ -75,6 +76,7 @@ COEFFICIENT_LAYERS = (
     'w_content',
     'w_bias',
     'w_motion',
+    'w_discriminant',
     'w_quantity',
     'word_coefficients',
     'quantity_coefficients',
@@ -133,6 +135,27 @@ class PromptHeatmapPrior(BaseModule):
             ``'points'``; ``'points_<sensor>'`` in a multi-sensor detector): the per-cell
             Doppler and trail velocity of the radar, a further set of per-cell features with
             coefficients read from the prompt ("approaching", "standing still"). None: off.
+        standardize_motion (bool): With ``motion_map``, the motion term reads the channels
+            standardised over the cells whose windows hold a radar point (their mean and
+            variance per channel: the batch's in training, running ones in eval, as
+            ``nn.BatchNorm1d(affine=False)``; empty cells stay 0). The raw channels differ in
+            scale and offset (a point count beside velocities in m/s, all of them positive at
+            every object) and are strongly correlated; a logistic regression on the
+            standardised channels ranks a frame's motion referents far better than the
+            trained prior (``benchmarks/motion_ranking.py``). The quantity steps read the raw
+            channels in m/s. False: the raw channels.
+        motion_discriminant (dict, optional): With ``motion_map`` and ``word_buckets``, a
+            further motion term fitted in closed form (:class:`~t2r_plugin.models.text_fusion.
+            motion_discriminant.WordMotionDiscriminant`, options ``shrinkage`` and ``ridge``):
+            per word, Fisher's discriminant of the motion channels at the training prompts'
+            referents against their distractors, kept as running statistics (buffers) that
+            ``TextConditioned3DDetector`` adds every training step (the distractors from
+            ``Talk2RadarDataset(frame_distractors=True)``); the prompt's direction is the sum
+            over its words, and ``w_discriminant(p)`` (zero at init) how many logits per unit of
+            the score it adds. A discriminant fitted on the demo's training prompts ranks a
+            frame's motion referents over the class's other objects in 97–99 % of pairs
+            (approaching, moving away, stationary), the gradient-trained read-out in 72–86 %.
+            None: off.
         shared_coefficients (bool): One set of place, motion and quantity coefficients for all
             classes ("on the left" means the same for cars and pedestrians); the content and
             constant terms stay per class.
@@ -261,6 +284,8 @@ class PromptHeatmapPrior(BaseModule):
         length_softness: float = 1.0,
         speed_softness: float = 0.5,
         motion_map: Optional[dict] = None,
+        standardize_motion: bool = False,
+        motion_discriminant: Optional[dict] = None,
         shared_coefficients: bool = False,
         loss_weight: float = 1.0,
         base_loss_weight: float = 0.0,
@@ -426,6 +451,24 @@ class PromptHeatmapPrior(BaseModule):
             radar_motion_map([None], pcr, 1, 1, **self.motion_map)
             self.num_motion = motion_channels(bool(self.motion_map.get('extremes', False)))
             self.w_motion = nn.Linear(token_channels, num_coef * self.num_motion)
+        if standardize_motion and self.motion_map is None:
+            raise ValueError('PromptHeatmapPrior: standardize_motion needs motion_map')
+        # statistics of the fixed motion channels only: no affine part (the coefficients are
+        # the prompt's), no gradient flows into the map
+        self.motion_norm = (
+            nn.BatchNorm1d(self.num_motion, affine=False) if standardize_motion else None
+        )
+        self.motion_discriminant = None
+        self.last_motion_observation = None  # (motion map, word ids) of a training forward
+        if motion_discriminant is not None:
+            if self.motion_map is None or not word_buckets:
+                raise ValueError(
+                    'PromptHeatmapPrior: motion_discriminant needs motion_map and word_buckets'
+                )
+            self.motion_discriminant = WordMotionDiscriminant(
+                word_buckets, self.num_motion, **motion_discriminant
+            )
+            self.w_discriminant = nn.Linear(token_channels, num_coef)
         self.quantity_buckets = quantity_buckets
         self.max_quantities = max_quantities
         self.length_softness = float(length_softness)
@@ -478,6 +521,26 @@ class PromptHeatmapPrior(BaseModule):
         if self.words is not None:
             # distinct random rows: words tell prompts apart from the first step
             nn.init.normal_(self.words.weight, std=0.3)
+
+    def _standardized(self, motion: Tensor) -> Tensor:
+        """``motion`` ``(B, M, H, W)`` standardised per channel over the cells with points.
+
+        Cells whose every channel is 0 (no radar point in the means' window nor the
+        extremes') stay 0. In training with fewer than two such cells the running statistics
+        are used (a batch norm of one value has no variance).
+        """
+        occupied = (motion != 0).any(1)  # (B, H, W)
+        cells = motion.permute(0, 2, 3, 1)[occupied]  # (K, M)
+        norm = self.motion_norm
+        if self.training and cells.shape[0] >= 2:
+            cells = norm(cells)
+        else:
+            cells = F.batch_norm(
+                cells, norm.running_mean, norm.running_var, training=False, eps=norm.eps
+            )
+        out = motion.new_zeros(motion.shape[0], *motion.shape[2:], motion.shape[1])
+        out[occupied] = cells
+        return out.permute(0, 3, 1, 2)
 
     @property
     def reads_heatmap(self) -> bool:
@@ -601,7 +664,17 @@ class PromptHeatmapPrior(BaseModule):
             coef = self.w_motion(p).view(b, self.num_coef, self.num_motion)
             if direct is not None:
                 coef = coef + direct[:, :, self.num_position :] * math.sqrt(self.num_motion)
-            bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, motion) / math.sqrt(self.num_motion)
+            read = motion if self.motion_norm is None else self._standardized(motion)
+            bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, read) / math.sqrt(self.num_motion)
+            if self.motion_discriminant is not None:
+                if prompts is None or len(prompts) != b:
+                    raise ValueError('PromptHeatmapPrior: motion_discriminant needs the prompts')
+                ids = [hashed_word_ids(str(q), self.word_buckets) for q in prompts]
+                score = self.motion_discriminant.score(motion, ids)  # (B, H, W), no gradient
+                scale = self.w_discriminant(p)  # (B, N)
+                bias = bias + scale[:, :, None, None] * score[:, None]
+                if self.training:  # the detector adds the referents' cells to the statistics
+                    self.last_motion_observation = (motion.detach(), ids)
         if self.quantity_buckets:
             bias = bias + self._quantity_bias(p, prompts, motion, h, w)
         bias = bias + self.w_bias(p)[:, :, None, None]
