@@ -15,6 +15,12 @@ frame in which the referent's centre cell gets the larger output:
   channels, L2 1e-3) fitted on the prior's own radar motion map
   (:func:`~t2r_plugin.models.layers.radar_motion.radar_motion_map`, its options) at the centre
   cells of the training frames' objects: what a linear read-out of those channels can rank.
+* ``prompt discriminant``: :class:`~t2r_plugin.models.text_fusion.motion_discriminant.
+  WordMotionDiscriminant` (the prior's ``motion_discriminant``, shrinkage 5, ridge 0.1) fed
+  with the training frames' prompts only: per prompt its referents against the referents of
+  the frame's other prompts that it leaves out (``frame_distractors``), each under the
+  prompt's hashed words; then a val prompt's score of each object. The labels a training run
+  has, fitted in closed form.
 
     python benchmarks/motion_ranking.py DIR/ggf-php-motion3-ext7 DIR/data --seed 0
 """
@@ -88,6 +94,11 @@ def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
     )
 
 
+def stack_cells(cells: List[torch.Tensor], channels: int) -> torch.Tensor:
+    """``(N, M)`` from N cells' ``(M,)`` channels (``(0, M)`` for none)."""
+    return torch.stack(cells) if cells else torch.zeros(0, channels)
+
+
 def pair_accuracy(
     records: Sequence[Tuple[str, List[int], Dict[int, float]]],
 ) -> Dict[str, Tuple[float, int]]:
@@ -109,6 +120,8 @@ def main() -> None:
     from t2r_plugin.datasets.synthetic import synthesize_frame
     from t2r_plugin.evaluation.functional.prompt_following import counterfactual_prompts
     from t2r_plugin.models.layers.radar_motion import radar_motion_map
+    from t2r_plugin.models.text_fusion.heatmap_prior import hashed_word_ids
+    from t2r_plugin.models.text_fusion.motion_discriminant import WordMotionDiscriminant
 
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('run', help='a trained run folder (config + iter_*.pth) with a prior')
@@ -191,31 +204,47 @@ def main() -> None:
         return radar_motion_map([in_range(fr.points, pcr)], pcr, height, width, **options)[0]
 
     feats, labels = [], []
+    buckets = prior.word_buckets or 4096
+    m_channels = int(prior.num_motion)
+    disc = WordMotionDiscriminant(buckets, m_channels)
     for index in frame_ids(args.data_root, 'train', args.train_frames):
         fr = frame(index)
         m = motion_features(fr)
-        for o in fr.objects:
+        cells = {}
+        for i, o in enumerate(fr.objects):
             cell = centre_cell(o.kinematics, pcr, height, width)
             if cell is not None:
-                feats.append(m[:, cell[0], cell[1]].numpy())
+                cells[i] = m[:, cell[0], cell[1]]
+                feats.append(cells[i].numpy())
                 labels.append(MOTIONS.index(o.kinematics.motion))
+        for p in fr.prompts:  # what a training run sees: referents and frame distractors
+            others = {j for q in fr.prompts if q is not p for j in q.referents}
+            others -= set(p.referents)
+            disc.observe(
+                [hashed_word_ids(p.text, buckets)],
+                [stack_cells([cells[j] for j in p.referents if j in cells], m_channels)],
+                [stack_cells([cells[j] for j in sorted(others) if j in cells], m_channels)],
+            )
     feats, labels = np.array(feats), np.array(labels)
     scorers = {m: fit_logistic(feats, labels == k) for k, m in enumerate(MOTIONS)}
-    records['linear ceiling'] = []
+    records['linear ceiling'], records['prompt discriminant'] = [], []
     for fr, objects, prompts in val_frames:
         m = motion_features(fr)
         for p in prompts:
-            scores = {}
+            scores, prompt_scores = {}, {}
+            score_map = disc.score(m[None], [hashed_word_ids(p.text, buckets)])[0]
             for i, o in enumerate(objects):
                 cell = centre_cell(o, pcr, height, width)
                 if o.category == p.category and cell is not None:
                     scores[i] = scorers[p.value](m[:, cell[0], cell[1]].numpy())
+                    prompt_scores[i] = float(score_map[cell[0], cell[1]])
             records['linear ceiling'].append((p.value, p.referents, scores))
+            records['prompt discriminant'].append((p.value, p.referents, prompt_scores))
     table = {key: pair_accuracy(recs) for key, recs in records.items()}
-    print(f'{"motion value":14s}{"pairs":>7s}' + ''.join(f'{k:>16s}' for k in table))
+    print(f'{"motion value":14s}{"pairs":>7s}' + ''.join(f'{k:>20s}' for k in table))
     for m in MOTIONS:
         pairs = table['prior'][m][1]
-        print(f'{m:14s}{pairs:7d}' + ''.join(f'{table[k][m][0]:16.3f}' for k in table))
+        print(f'{m:14s}{pairs:7d}' + ''.join(f'{table[k][m][0]:20.3f}' for k in table))
     path = write_json(
         'motion_ranking',
         dict(

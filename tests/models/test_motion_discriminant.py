@@ -36,13 +36,13 @@ def _observe_two_words(disc, rng, batches=40):
 
 def test_a_word_s_direction_separates_its_referents_from_its_distractors():
     disc = WordMotionDiscriminant(16, 3, shrinkage=5.0, ridge=0.1)
-    assert not disc.directions([[3]]).any()  # nothing observed yet
+    assert not disc.directions([[3]])[0].any()  # nothing observed yet
     rng = np.random.default_rng(0)
     _observe_two_words(disc, rng)
     # a word counted once per sample; word 9 is in both samples
     assert disc.referent_count[3] == 80 and disc.distractor_count[3] == 120
     assert disc.referent_count[9] == 160 and disc.cell_count == 400
-    d3, d5, unseen = disc.directions([[3], [5], [7]])
+    (d3, d5, unseen), offsets = disc.directions([[3], [5], [7]])
     assert d3[0] > 0.5 and d3[0] > 5 * d3[1:].abs().max()
     assert d5.norm() < 0.2 * d3.norm()  # referents and distractors alike: about nothing
     assert not unseen.any()
@@ -53,24 +53,35 @@ def test_a_word_s_direction_separates_its_referents_from_its_distractors():
     std = np.sqrt(np.diag(cov))
     corr = cov / np.outer(std, std)
     pos, neg = disc.referent_count[3].item(), disc.distractor_count[3].item()
-    diff = disc.referent_sum[3].numpy() / pos - disc.distractor_sum[3].numpy() / neg
+    ref = (disc.referent_sum[3].numpy() / pos - mean) / std
+    dis = (disc.distractor_sum[3].numpy() / neg - mean) / std
     pairs = pos * neg / (pos + neg)
-    want = np.linalg.solve(corr + 0.1 * np.eye(3), pairs / (pairs + 5.0) * diff / std)
+    want = np.linalg.solve(corr + 0.1 * np.eye(3), pairs / (pairs + 5.0) * (ref - dis))
     np.testing.assert_allclose(d3.numpy(), want, rtol=1e-8)
-    # a prompt's direction is the sum of its words'
-    both = disc.directions([[3, 5]])[0]
-    torch.testing.assert_close(both, d3 + d5)
-    # the score: the direction times the standardised channels; cells without points 0
+    # through the midpoint of the two means: log-odds 0 there
+    np.testing.assert_allclose(offsets[0].item(), -want @ (ref + dis) / 2, rtol=1e-8)
+    assert not offsets[2]
+    # a prompt's log-odds are the sum of its words'
+    both, offset = disc.directions([[3, 5]])
+    torch.testing.assert_close(both[0], d3 + d5)
+    torch.testing.assert_close(offset[0], offsets[0] + offsets[1])
+    # the score: log σ of the log-odds, at most 0; cells without points 0
     motion = torch.zeros(1, 3, 2, 2)
-    motion[0, :, 0, 0] = torch.tensor([2.0, 0.0, 0.0])
-    motion[0, :, 1, 1] = torch.tensor([-2.0, 0.0, 0.0])
+    motion[0, :, 0, 0] = torch.tensor([2.0, 0.0, 0.0])  # like word 3's referents
+    motion[0, :, 1, 1] = torch.tensor([-2.0, 0.0, 0.0])  # like its distractors
+    motion[0, :, 1, 0] = torch.tensor([40.0, 0.0, 0.0])  # far beyond the referents
     score = disc.score(motion, [[3]])
-    assert score[0, 0, 0] > 0 > score[0, 1, 1]
-    assert score[0, 0, 1] == score[0, 1, 0] == 0
+    z = (motion[0, :, 0, 0].double() - torch.from_numpy(mean)) / torch.from_numpy(std)
+    want_score = torch.nn.functional.logsigmoid(d3 @ z + offsets[0]).float()
+    torch.testing.assert_close(score[0, 0, 0], want_score)
+    assert -0.5 < score[0, 0, 0] < 0 and score[0, 1, 1] < -1.5
+    assert score[0, 0, 0] < score[0, 1, 0] <= 0  # bounded: no better than a sure fit
+    assert score[0, 0, 1] == 0
     # the statistics are buffers: a checkpoint carries them
     again = WordMotionDiscriminant(16, 3, shrinkage=5.0, ridge=0.1)
     again.load_state_dict(disc.state_dict())
-    torch.testing.assert_close(again.directions([[3, 5]]), disc.directions([[3, 5]]))
+    for a, b in zip(again.directions([[3, 5]]), disc.directions([[3, 5]]), strict=True):
+        torch.testing.assert_close(a, b)
 
 
 @pytest.mark.parametrize(
@@ -131,7 +142,10 @@ def test_the_detector_adds_its_objects_to_the_statistics_and_the_prior_reads_the
     model = _model(pcr, cfg)
     prior = model.heatmap_prior
     assert 'w_discriminant' in dict(prior.named_children())
-    assert not prior.w_discriminant.weight.any()  # a coefficient layer: zero at init
+    # a coefficient layer: its weights zero at init, its constant scale_init (1)
+    assert not prior.w_discriminant.weight.any()
+    assert prior.w_discriminant.bias.shape == (3,) and (prior.w_discriminant.bias == 1.0).all()
+    assert not prior.motion_discriminant.directions([[1, 2]])[0].any()  # score 0 at first
     prompt = 'the car approaching us'
     points, sample = _frame(cfg, pcr, prompt)
     model.train()
@@ -157,9 +171,7 @@ def test_the_detector_adds_its_objects_to_the_statistics_and_the_prior_reads_the
     torch.testing.assert_close(disc.distractor_sum[ids[0]].float(), motion[:, row, col].sum(1))
     assert prior.last_motion_observation is None  # taken by the detector, no map kept
 
-    # with a non-zero scale the score reaches the loss (a second step: statistics of two)
-    with torch.no_grad():
-        prior.w_discriminant.bias.fill_(1.0)
+    # with statistics the score reaches the loss (a second step: statistics of two)
     model.zero_grad()
     losses = model.loss(data['inputs'], data['data_samples'])
     sum(v for k, v in losses.items() if 'loss' in k).backward()

@@ -150,12 +150,14 @@ class PromptHeatmapPrior(BaseModule):
             per word, Fisher's discriminant of the motion channels at the training prompts'
             referents against their distractors, kept as running statistics (buffers) that
             ``TextConditioned3DDetector`` adds every training step (the distractors from
-            ``Talk2RadarDataset(frame_distractors=True)``); the prompt's direction is the sum
-            over its words, and ``w_discriminant(p)`` (zero at init) how many logits per unit of
-            the score it adds. A discriminant fitted on the demo's training prompts ranks a
-            frame's motion referents over the class's other objects in 97–99 % of pairs
-            (approaching, moving away, stationary), the gradient-trained read-out in 72–86 %.
-            None: off.
+            ``Talk2RadarDataset(frame_distractors=True)``); the prompt's log-odds are the sum
+            over its words, the score ``log σ`` of them (at most 0), and ``w_discriminant(p)``
+            how many logits per unit of the score it adds (its constant starts at
+            ``scale_init``, default 1; the score is 0 before the first observation). Fed with
+            the demo's training prompts it ranks a frame's motion referents over the class's
+            other objects in 93 / 95 / 76 / 84 % of pairs (approaching / moving away / crossing
+            / stationary), the gradient-trained read-out of the 3 x 3 / 7 x 7 form in 72 / 85 /
+            70 / 86 % (``benchmarks/motion_ranking.py``). None: off.
         shared_coefficients (bool): One set of place, motion and quantity coefficients for all
             classes ("on the left" means the same for cars and pedestrians); the content and
             constant terms stay per class.
@@ -465,8 +467,12 @@ class PromptHeatmapPrior(BaseModule):
                 raise ValueError(
                     'PromptHeatmapPrior: motion_discriminant needs motion_map and word_buckets'
                 )
+            options = dict(motion_discriminant)
+            # the score is 0 until the first observation: a non-zero start keeps the prior
+            # at its text fusion alone at the first step and reads the score from the second
+            self.discriminant_scale_init = float(options.pop('scale_init', 1.0))
             self.motion_discriminant = WordMotionDiscriminant(
-                word_buckets, self.num_motion, **motion_discriminant
+                word_buckets, self.num_motion, **options
             )
             self.w_discriminant = nn.Linear(token_channels, num_coef)
         self.quantity_buckets = quantity_buckets
@@ -516,6 +522,8 @@ class PromptHeatmapPrior(BaseModule):
                 nn.init.zeros_(layer.weight)
                 if getattr(layer, 'bias', None) is not None:
                     nn.init.zeros_(layer.bias)
+        if self.motion_discriminant is not None:
+            nn.init.constant_(self.w_discriminant.bias, self.discriminant_scale_init)
         if self.quantity_buckets:
             nn.init.normal_(self.quantity_context.weight, std=0.3)
         if self.words is not None:

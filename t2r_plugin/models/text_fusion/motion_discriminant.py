@@ -4,9 +4,10 @@ The prompt heatmap prior reads the radar motion map (:func:`~t2r_plugin.models.l
 radar_motion.radar_motion_map`, ``M`` channels per BEV cell) through coefficients it learns by
 gradient descent; a word's own row learns only from the prompts that hold it. At the demo's
 budget that read-out ranked a frame's "approaching" referents above the class's other objects
-in 72 % of pairs, while a linear discriminant fitted on the *same training prompts'* referents
-and distractors (their motion channels at the objects' centre cells) ranked 99 % right: the
-channels and the labels are there, the gradient steps are too few.
+in 72 % of pairs, while this module fed with the *same training prompts'* referents and
+distractors (their motion channels at the objects' centre cells) ranks 93 % right
+(``benchmarks/motion_ranking.py``, docs/prompt_following.md): the channels and the labels are
+there, the gradient steps are too few.
 
 This module keeps, per hashed word (the prior's ``word_buckets``), running sums of the motion
 channels at the centre cells of the referents and of the distractors of the training prompts
@@ -17,7 +18,10 @@ for a word is Fisher's linear discriminant in standardised channels,
 
 ``R`` the channels' correlation, ``m_w±`` the standardised means at the word's referents and
 distractors; a prompt's direction is the sum over its words (a word the referents and the
-distractors share the motion of, "the", "cars", adds about nothing). The statistics are buffers
+distractors share the motion of, "the", "cars", adds about nothing), each word's discriminant
+passing through the midpoint of its two means (the log-odds of equal priors), and the score of
+a cell is ``log σ`` of the prompt's log-odds there (at most 0: a road cell's channels far
+beyond the referents' fit no better than a referent). The statistics are buffers
 (saved in checkpoints, used as they are in eval) and have no gradient: the prior learns only how
 much of the score to add (its coefficient layer ``w_discriminant``). Under distributed data
 parallel the buffers are rank 0's (``broadcast_buffers``).
@@ -25,10 +29,11 @@ parallel the buffers are rank 0's (``broadcast_buffers``).
 
 from __future__ import annotations
 
-from typing import List, Sequence
+from typing import Sequence, Tuple
 
 import torch
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 __all__ = ['WordMotionDiscriminant']
 
@@ -105,60 +110,63 @@ class WordMotionDiscriminant(nn.Module):
         var = (self.cell_outer.diagonal() / n - mean**2).clamp(min=0.0)
         return mean, var.sqrt().clamp(min=1e-3)  # a constant channel: no blow-up
 
-    def directions(self, word_ids: Sequence[Sequence[int]]) -> Tensor:
-        """Per prompt the sum of its words' discriminant directions, in standardised units.
+    def directions(self, word_ids: Sequence[Sequence[int]]) -> Tuple[Tensor, Tensor]:
+        """Per prompt the sum of its words' discriminants, in standardised channels.
 
         Args:
             word_ids: Per prompt its word bucket ids.
 
         Returns:
-            ``(B, M)`` float64, to be applied to the standardised channels; zeros before any
+            ``(B, M)`` directions and ``(B,)`` offsets (float64): a prompt's log-odds of a cell
+            ``z`` (standardised channels) is ``d . z + c``, each word's discriminant through
+            the midpoint of its referents' and distractors' means. Zeros before any
             observation and for words never observed on both sides.
         """
         m = self.cell_sum.shape[0]
-        out = torch.zeros(len(word_ids), m, dtype=torch.float64, device=self.cell_sum.device)
+        device = self.cell_sum.device
+        d = torch.zeros(len(word_ids), m, dtype=torch.float64, device=device)
+        c = torch.zeros(len(word_ids), dtype=torch.float64, device=device)
         if self.cell_count < 2:
-            return out
+            return d, c
         mean, std = self.standardisation()
         n = self.cell_count
         cov = self.cell_outer / n - torch.outer(mean, mean)
         corr = cov / torch.outer(std, std)
-        solve = corr + self.ridge * torch.eye(m, dtype=corr.dtype, device=corr.device)
+        solve = corr + self.ridge * torch.eye(m, dtype=corr.dtype, device=device)
         for k, ids in enumerate(word_ids):
-            rows = torch.tensor(sorted(set(int(i) for i in ids)), device=out.device)
+            rows = torch.tensor(sorted(set(int(i) for i in ids)), device=device)
             pos, neg = self.referent_count[rows], self.distractor_count[rows]
             seen = (pos > 0) & (neg > 0)
             if not seen.any():
                 continue
             rows, pos, neg = rows[seen], pos[seen], neg[seen]
-            diff = self.referent_sum[rows] / pos[:, None] - self.distractor_sum[rows] / neg[:, None]
+            ref = (self.referent_sum[rows] / pos[:, None] - mean) / std  # (W, M)
+            dis = (self.distractor_sum[rows] / neg[:, None] - mean) / std
             pairs = pos * neg / (pos + neg)
             weight = pairs / (pairs + self.shrinkage)
-            out[k] = (weight[:, None] * diff / std).sum(0)
-        return torch.linalg.solve(solve, out.T).T
+            per_word = torch.linalg.solve(solve, (weight[:, None] * (ref - dis)).T).T
+            d[k] = per_word.sum(0)
+            c[k] = -(per_word * (ref + dis) / 2).sum()
+        return d, c
 
     def score(self, motion: Tensor, word_ids: Sequence[Sequence[int]]) -> Tensor:
-        """The prompts' discriminant scores of every cell.
+        """The prompts' motion fit of every cell: ``log σ`` of the discriminant's log-odds.
+
+        Bounded above by 0: a cell whose channels lie far beyond the referents' (road returns,
+        clutter) fits no better than a referent, and under a relative prior cannot become the
+        prompt's best; a distractor's fit falls linearly with its log-odds.
 
         Args:
             motion: ``(B, M, H, W)`` the motion map of each prompt's frame.
             word_ids: Per prompt its word bucket ids.
 
         Returns:
-            ``(B, H, W)`` in ``motion``'s dtype: the direction times the standardised channels
-            where the windows hold a radar point, 0 where every channel is 0 (no point).
+            ``(B, H, W)`` in ``motion``'s dtype, <= 0 where the windows hold a radar point,
+            0 where every channel is 0 (no point: no evidence either way).
         """
-        d = self.directions(word_ids)
+        d, c = self.directions(word_ids)
         mean, std = self.standardisation()
         z = (motion.double() - mean[None, :, None, None]) / std[None, :, None, None]
-        out = torch.einsum('bm,bmhw->bhw', d, z)
+        logits = torch.einsum('bm,bmhw->bhw', d, z) + c[:, None, None]
+        out = F.logsigmoid(logits)
         return torch.where((motion != 0).any(1), out, torch.zeros_like(out)).to(motion.dtype)
-
-
-def cells_of(values: Tensor, rows: List[Tensor], cols: List[Tensor]) -> List[Tensor]:
-    """Per sample ``k`` the channels of ``values[k]`` ``(M, H, W)`` at ``(rows[k], cols[k])``.
-
-    Returns:
-        Per sample ``(N_k, M)``.
-    """
-    return [values[k][:, r, c].T for k, (r, c) in enumerate(zip(rows, cols, strict=True))]
