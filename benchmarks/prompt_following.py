@@ -173,6 +173,14 @@ VARIANTS = {
         )
         for rank, weight in (('', 0.0), ('-rank', 1.0))
     },
+    # ... its coefficient's constant starting at 8 logits per unit of the score, not 1
+    'ggf-php-motion3-ext7-disc8': dict(
+        config='php',
+        prior=dict(
+            motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
+            motion_discriminant=dict(shrinkage=5.0, ridge=0.1, scale_init=8.0),
+        ),
+    ),
     # ... and the motion coefficients (and the words' own rows) at 5x the prior's 5x
     'ggf-php-motion3-ext7-rank-all-motion-lr5': dict(
         config='php',

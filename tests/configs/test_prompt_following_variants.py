@@ -48,3 +48,26 @@ def test_every_object_infos_hold_every_referent_and_more(bench, tmp_path):
         own = {_object_key(r) for r in info['instances']}
         assert not own & {_object_key(d) for d in info['distractors']}
         assert len(info['instances']) + len(info['distractors']) == len(frames[info['frame_id']])
+
+
+@pytest.mark.parametrize(
+    'variant, scale', [('ggf-php-motion3-ext7-disc', 1.0), ('ggf-php-motion3-ext7-disc8', 8.0)]
+)
+def test_discriminant_variants_build_a_prior_whose_coefficient_starts_at_their_scale(
+    bench, variant, scale
+):
+    from mmdet3d.registry import MODELS
+
+    cfg = bench.variant_config(variant, str(REPO / 'unused'), str(REPO / 'unused'), 4, 0, None)
+    # what the detector fills in from its head; any text width (the constant is under test)
+    prior_cfg = dict(
+        cfg.model.heatmap_prior,
+        num_classes=3,
+        in_channels=cfg.model.pts_bbox_head.in_channels,
+        text_channels=32,
+    )
+    init_default_scope('mmdet3d')
+    prior = MODELS.build(prior_cfg)
+    prior.init_weights()
+    assert prior.motion_discriminant is not None
+    assert not prior.w_discriminant.weight.any() and (prior.w_discriminant.bias == scale).all()
