@@ -155,7 +155,7 @@ class PromptHeatmapPrior(BaseModule):
             how many logits per unit of the score it adds (its constant starts at
             ``scale_init``, default 1; the score is 0 before the first observation). Fed with
             the demo's training prompts it ranks a frame's motion referents over the class's
-            other objects in 93 / 95 / 76 / 84 % of pairs (approaching / moving away / crossing
+            other objects in 93 / 95 / 75 / 83 % of pairs (approaching / moving away / crossing
             / stationary), the gradient-trained read-out of the 3 x 3 / 7 x 7 form in 72 / 85 /
             70 / 86 % (``benchmarks/motion_ranking.py``). None: off.
         shared_coefficients (bool): One set of place, motion and quantity coefficients for all
