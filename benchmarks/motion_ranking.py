@@ -6,9 +6,14 @@ car's centre cell above every other car's. For the grammar's motion prompts of t
 counterfactual pairs on a trained run's val frames
 (:func:`~t2r_plugin.evaluation.functional.prompt_following.counterfactual_prompts`), this
 prints per motion value the share of (referent, other object of the asked class) pairs of a
-frame in which the referent's centre cell gets the larger output:
+frame in which the referent's centre cell gets the larger output, and the share of prompts
+whose best-scored object of the class is a referent (``best object``: what a prompt answered
+with one box needs), for:
 
 * ``prior``: the prior's output as trained;
+* ``head alone`` / ``head + prior``: the head's own heatmap logit at the cell, and that plus the
+  prior (the logit the boxes are decoded from): whether the head's scores undo the prior's
+  ranking;
 * ``motion term``: the prior with its place, content and quantity coefficient layers zeroed
   (what its motion coefficients alone rank);
 * ``linear ceiling``: a logistic regression (one value against the rest, standardised
@@ -113,6 +118,25 @@ def pair_accuracy(
     return {m: (right[m] / total[m] if total[m] else float('nan'), total[m]) for m in MOTIONS}
 
 
+def top1_accuracy(
+    records: Sequence[Tuple[str, List[int], Dict[int, float]]],
+) -> Dict[str, Tuple[float, int]]:
+    """Per motion value ``(share of prompts whose best-scored object is a referent, prompts)``.
+
+    Only prompts with a referent and another object of the class on the map count: what a
+    prompt answered with one box needs, and far stricter than the pairs (a referent must beat
+    every other object at once).
+    """
+    right = {m: 0 for m in MOTIONS}
+    total = {m: 0 for m in MOTIONS}
+    for value, referents, scores in records:
+        if not any(i in referents for i in scores) or all(i in referents for i in scores):
+            continue
+        right[value] += max(scores, key=scores.get) in referents
+        total[value] += 1
+    return {m: (right[m] / total[m] if total[m] else float('nan'), total[m]) for m in MOTIONS}
+
+
 def main() -> None:
     from mmengine.config import Config
 
@@ -169,8 +193,16 @@ def main() -> None:
 
     outputs: List[torch.Tensor] = []
     prior.register_forward_hook(lambda module, inputs, out: outputs.append(out.detach()))
+    # the head's own heatmaps, before the detector's hook adds the prior (tasks in class order)
+    heads: List[torch.Tensor] = []
+    inferencer.model._prior_head.register_forward_hook(
+        lambda module, inputs, out: heads.append(
+            torch.cat([levels[0]['heatmap'] for levels in out], dim=1).detach()
+        ),
+        prepend=True,
+    )
     names = inferencer.class_names
-    records = {'prior': [], 'motion term': []}
+    records = {'prior': [], 'motion term': [], 'head alone': [], 'head + prior': []}
     val_frames = []
     rng = np.random.default_rng(args.seed)
     for index in frame_ids(args.data_root, 'val', args.val_frames):
@@ -185,18 +217,24 @@ def main() -> None:
             continue
         val_frames.append((fr, objects, prompts))
         path = Path(args.data_root) / SENSOR / 'training' / 'velodyne' / f'{index:05d}.bin'
-        for key in records:
+        for key in ('prior', 'motion term'):
             prior.load_state_dict(trained) if key == 'prior' else motion_only()
             outputs.clear()
+            heads.clear()
             inferencer(str(path), [p.text for p in prompts])
-            for p, out in zip(prompts, torch.cat(outputs)):
-                channel = names.index(p.category)
-                scores = {}
-                for i, o in enumerate(objects):
-                    cell = centre_cell(o, pcr, out.shape[1], out.shape[2])
-                    if o.category == p.category and cell is not None:
-                        scores[i] = float(out[channel, cell[0], cell[1]])
-                records[key].append((p.value, p.referents, scores))
+            maps = {key: torch.cat(outputs)}
+            if key == 'prior':
+                maps['head alone'] = torch.cat(heads)
+                maps['head + prior'] = maps['head alone'] + maps['prior']
+            for name, per_prompt in maps.items():
+                for p, out in zip(prompts, per_prompt):
+                    channel = names.index(p.category)
+                    scores = {}
+                    for i, o in enumerate(objects):
+                        cell = centre_cell(o, pcr, out.shape[1], out.shape[2])
+                        if o.category == p.category and cell is not None:
+                            scores[i] = float(out[channel, cell[0], cell[1]])
+                    records[name].append((p.value, p.referents, scores))
     height, width = outputs[0].shape[-2:]
     options = {k: v for k, v in prior.motion_map.items()}
 
@@ -241,10 +279,15 @@ def main() -> None:
             records['linear ceiling'].append((p.value, p.referents, scores))
             records['prompt discriminant'].append((p.value, p.referents, prompt_scores))
     table = {key: pair_accuracy(recs) for key, recs in records.items()}
-    print(f'{"motion value":14s}{"pairs":>7s}' + ''.join(f'{k:>20s}' for k in table))
-    for m in MOTIONS:
-        pairs = table['prior'][m][1]
-        print(f'{m:14s}{pairs:7d}' + ''.join(f'{table[k][m][0]:20.3f}' for k in table))
+    top1 = {key: top1_accuracy(recs) for key, recs in records.items()}
+    for title, count, figures in (('pairs', 'pairs', table), ('best object', 'prompts', top1)):
+        print(f'share of {title} ranked right')
+        print(f'{"motion value":14s}{count:>8s}' + ''.join(f'{k:>20s}' for k in figures))
+        for m in MOTIONS:
+            print(
+                f'{m:14s}{figures["prior"][m][1]:8d}'
+                + ''.join(f'{figures[k][m][0]:20.3f}' for k in figures)
+            )
     path = write_json(
         'motion_ranking',
         dict(
@@ -260,6 +303,10 @@ def main() -> None:
             pair_accuracy={
                 k: {m: dict(accuracy=a, pairs=n) for m, (a, n) in v.items()}
                 for k, v in table.items()
+            },
+            top1_accuracy={
+                k: {m: dict(accuracy=a, prompts=n) for m, (a, n) in v.items()}
+                for k, v in top1.items()
             },
             seconds=time.time() - t0,
         ),

@@ -1,4 +1,5 @@
-"""The helpers of benchmarks/motion_ranking.py: pair accuracy and the linear ceiling's fit."""
+"""The helpers of benchmarks/motion_ranking.py: pair and best-object accuracy and the linear
+ceiling's fit."""
 
 import math
 
@@ -22,6 +23,21 @@ def test_pair_accuracy_counts_referent_over_other_pairs(bench):
     acc = bench.pair_accuracy(records)
     assert acc['approaching'] == (0.75, 4)
     assert math.isnan(acc['crossing'][0]) and acc['crossing'][1] == 0
+
+
+def test_best_object_accuracy_asks_a_referent_to_beat_every_other_object(bench):
+    records = [
+        ('approaching', [0], {0: 2.0, 1: 1.0, 2: 3.0}),  # pairs 1 of 2, best object wrong
+        ('approaching', [0, 1], {0: 0.5, 1: 1.0, 2: 0.0}),  # best object a referent
+        ('approaching', [0], {0: 4.0, 1: 1.0, 2: 3.0, 3: 0.0}),  # right
+        ('crossing', [0], {0: 1.0}),  # no other object: not counted
+        ('crossing', [5], {0: 1.0, 1: 2.0}),  # its referent off the map: not counted
+    ]
+    acc = bench.top1_accuracy(records)
+    assert acc['approaching'] == (2 / 3, 3)
+    assert math.isnan(acc['crossing'][0]) and acc['crossing'][1] == 0
+    # stricter than the pairs: 6 of 7 pairs right, 2 of 3 prompts
+    assert bench.pair_accuracy(records)['approaching'] == (6 / 7, 7)
 
 
 def test_the_linear_ceiling_separates_a_separable_channel(bench):
