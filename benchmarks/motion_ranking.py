@@ -20,6 +20,8 @@ with one box needs), for:
   channels, L2 1e-3) fitted on the prior's own radar motion map
   (:func:`~t2r_plugin.models.layers.radar_motion.radar_motion_map`, its options) at the centre
   cells of the training frames' objects: what a linear read-out of those channels can rank.
+* ``ceiling + k5,k7`` (with ``--ceiling-kernels 5 7``): the same regression with the plain
+  channels (no extremes) of those wider windows added to its features.
 * ``prompt discriminant``: :class:`~t2r_plugin.models.text_fusion.motion_discriminant.
   WordMotionDiscriminant` (the prior's ``motion_discriminant``, shrinkage 5, ridge 0.1) fed
   with the training frames' prompts only: per prompt its referents against the referents of
@@ -154,8 +156,18 @@ def main() -> None:
     parser.add_argument('--prompt-sampling', default='contrastive')
     parser.add_argument('--val-frames', type=int, default=90)
     parser.add_argument('--train-frames', type=int, default=360)
+    parser.add_argument(
+        '--ceiling-kernels',
+        type=int,
+        nargs='+',
+        default=[],
+        help='a further linear ceiling whose features add the plain channels of these window '
+        'sizes (e.g. 5 7): whether wider windows hold more of the motion',
+    )
     parser.add_argument('--out', type=Path, default=None, help='results folder')
     args = parser.parse_args()
+    if any(k < 1 or k % 2 == 0 for k in args.ceiling_kernels):
+        parser.error(f'--ceiling-kernels: odd window sizes >= 1, got {args.ceiling_kernels}')
     t0 = time.time()
     config, checkpoint = trained_run(args.run)
     cfg = Config.fromfile(config)
@@ -241,13 +253,27 @@ def main() -> None:
     def motion_features(fr):
         return radar_motion_map([in_range(fr.points, pcr)], pcr, height, width, **options)[0]
 
-    feats, labels = [], []
+    def wider_features(fr, m):
+        """The prior's channels ``m`` and the plain channels of the wider windows."""
+        points = [in_range(fr.points, pcr)]
+        wide = dict(options, extremes=False, extremes_kernel=None)
+        return torch.cat(
+            [m]
+            + [
+                radar_motion_map(points, pcr, height, width, **dict(wide, kernel=k))[0]
+                for k in args.ceiling_kernels
+            ]
+        )
+
+    wider_name = 'ceiling + k' + ',k'.join(map(str, args.ceiling_kernels))
+    feats, labels, wider = [], [], []
     buckets = prior.word_buckets or 4096
     m_channels = int(prior.num_motion)
     disc = WordMotionDiscriminant(buckets, m_channels)
     for index in frame_ids(args.data_root, 'train', args.train_frames):
         fr = frame(index)
         m = motion_features(fr)
+        w = wider_features(fr, m) if args.ceiling_kernels else None
         cells = {}
         for i, o in enumerate(fr.objects):
             cell = centre_cell(o.kinematics, pcr, height, width)
@@ -255,6 +281,8 @@ def main() -> None:
                 cells[i] = m[:, cell[0], cell[1]]
                 feats.append(cells[i].numpy())
                 labels.append(MOTIONS.index(o.kinematics.motion))
+                if w is not None:
+                    wider.append(w[:, cell[0], cell[1]].numpy())
         for p in fr.prompts:  # what a training run sees: referents and frame distractors
             others = {j for q in fr.prompts if q is not p for j in q.referents}
             others -= set(p.referents)
@@ -266,18 +294,28 @@ def main() -> None:
     feats, labels = np.array(feats), np.array(labels)
     scorers = {m: fit_logistic(feats, labels == k) for k, m in enumerate(MOTIONS)}
     records['linear ceiling'], records['prompt discriminant'] = [], []
+    if args.ceiling_kernels:
+        wide_scorers = {
+            m: fit_logistic(np.array(wider), labels == k) for k, m in enumerate(MOTIONS)
+        }
+        records[wider_name] = []
     for fr, objects, prompts in val_frames:
         m = motion_features(fr)
+        w = wider_features(fr, m) if args.ceiling_kernels else None
         for p in prompts:
-            scores, prompt_scores = {}, {}
+            scores, prompt_scores, wide_scores = {}, {}, {}
             score_map = disc.score(m[None], [hashed_word_ids(p.text, buckets)])[0]
             for i, o in enumerate(objects):
                 cell = centre_cell(o, pcr, height, width)
                 if o.category == p.category and cell is not None:
                     scores[i] = scorers[p.value](m[:, cell[0], cell[1]].numpy())
                     prompt_scores[i] = float(score_map[cell[0], cell[1]])
+                    if w is not None:
+                        wide_scores[i] = wide_scorers[p.value](w[:, cell[0], cell[1]].numpy())
             records['linear ceiling'].append((p.value, p.referents, scores))
             records['prompt discriminant'].append((p.value, p.referents, prompt_scores))
+            if w is not None:
+                records[wider_name].append((p.value, p.referents, wide_scores))
     table = {key: pair_accuracy(recs) for key, recs in records.items()}
     top1 = {key: top1_accuracy(recs) for key, recs in records.items()}
     for title, count, figures in (('pairs', 'pairs', table), ('best object', 'prompts', top1)):
@@ -298,6 +336,7 @@ def main() -> None:
                 seed=args.seed,
                 val_frames=args.val_frames,
                 train_frames=args.train_frames,
+                ceiling_kernels=args.ceiling_kernels,
                 fitted_objects=len(labels),
             ),
             pair_accuracy={

@@ -1,11 +1,14 @@
-"""The helpers of benchmarks/motion_ranking.py: pair and best-object accuracy and the linear
-ceiling's fit."""
+"""benchmarks/motion_ranking.py: pair and best-object accuracy, the linear ceiling's fit, and
+the command line's check of the wider ceiling's windows."""
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
+from tests import REPO
 from tests.configs._benchmarks import load_benchmark
 
 
@@ -50,3 +53,20 @@ def test_the_linear_ceiling_separates_a_separable_channel(bench):
     # without that channel the same scorer is no better than the base rate
     blind = np.array([score(row * np.array([1.0, 0.0, 1.0])) for row in x])
     assert np.mean((blind > 0) == y) < 0.9
+
+
+def test_an_even_ceiling_window_is_refused_before_anything_loads(tmp_path):
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(REPO / 'benchmarks' / 'motion_ranking.py'),
+            str(tmp_path),
+            str(tmp_path),
+        ]
+        + ['--ceiling-kernels', '5', '4'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert '--ceiling-kernels: odd window sizes >= 1, got [5, 4]' in done.stderr
