@@ -106,6 +106,14 @@ def stack_cells(cells: List[torch.Tensor], channels: int) -> torch.Tensor:
     return torch.stack(cells) if cells else torch.zeros(0, channels)
 
 
+def class_cells(objects, category: str, pcr: Sequence[float], height: int, width: int):
+    """``(index, (row, col))`` of the objects of ``category`` whose centre is on the map."""
+    for i, o in enumerate(objects):
+        cell = centre_cell(o, pcr, height, width)
+        if o.category == category and cell is not None:
+            yield i, cell
+
+
 def pair_accuracy(
     records: Sequence[Tuple[str, List[int], Dict[int, float]]],
 ) -> Dict[str, Tuple[float, int]]:
@@ -241,29 +249,27 @@ def main() -> None:
             for name, per_prompt in maps.items():
                 for p, out in zip(prompts, per_prompt):
                     channel = names.index(p.category)
-                    scores = {}
-                    for i, o in enumerate(objects):
-                        cell = centre_cell(o, pcr, out.shape[1], out.shape[2])
-                        if o.category == p.category and cell is not None:
-                            scores[i] = float(out[channel, cell[0], cell[1]])
+                    scores = {
+                        i: float(out[channel, r, c])
+                        for i, (r, c) in class_cells(objects, p.category, pcr, *out.shape[1:])
+                    }
                     records[name].append((p.value, p.referents, scores))
     height, width = outputs[0].shape[-2:]
-    options = {k: v for k, v in prior.motion_map.items()}
+    options = dict(prior.motion_map)
+    wide = dict(options, extremes=False, extremes_kernel=None)  # the wider windows' means
 
-    def motion_features(fr):
-        return radar_motion_map([in_range(fr.points, pcr)], pcr, height, width, **options)[0]
-
-    def wider_features(fr, m):
-        """The prior's channels ``m`` and the plain channels of the wider windows."""
+    def frame_features(fr):
+        """A frame's motion map (the prior's options) and, with ``--ceiling-kernels``, that map
+        with the plain channels of the wider windows (else None), from one clipped cloud."""
         points = [in_range(fr.points, pcr)]
-        wide = dict(options, extremes=False, extremes_kernel=None)
-        return torch.cat(
-            [m]
-            + [
-                radar_motion_map(points, pcr, height, width, **dict(wide, kernel=k))[0]
-                for k in args.ceiling_kernels
-            ]
-        )
+        m = radar_motion_map(points, pcr, height, width, **options)[0]
+        if not args.ceiling_kernels:
+            return m, None
+        wider = [
+            radar_motion_map(points, pcr, height, width, **dict(wide, kernel=k))[0]
+            for k in args.ceiling_kernels
+        ]
+        return m, torch.cat([m] + wider)
 
     wider_name = 'ceiling + k' + ',k'.join(map(str, args.ceiling_kernels))
     feats, labels, wider = [], [], []
@@ -272,8 +278,7 @@ def main() -> None:
     disc = WordMotionDiscriminant(buckets, m_channels)
     for index in frame_ids(args.data_root, 'train', args.train_frames):
         fr = frame(index)
-        m = motion_features(fr)
-        w = wider_features(fr, m) if args.ceiling_kernels else None
+        m, w = frame_features(fr)
         cells = {}
         for i, o in enumerate(fr.objects):
             cell = centre_cell(o.kinematics, pcr, height, width)
@@ -300,18 +305,15 @@ def main() -> None:
         }
         records[wider_name] = []
     for fr, objects, prompts in val_frames:
-        m = motion_features(fr)
-        w = wider_features(fr, m) if args.ceiling_kernels else None
+        m, w = frame_features(fr)
         for p in prompts:
             scores, prompt_scores, wide_scores = {}, {}, {}
             score_map = disc.score(m[None], [hashed_word_ids(p.text, buckets)])[0]
-            for i, o in enumerate(objects):
-                cell = centre_cell(o, pcr, height, width)
-                if o.category == p.category and cell is not None:
-                    scores[i] = scorers[p.value](m[:, cell[0], cell[1]].numpy())
-                    prompt_scores[i] = float(score_map[cell[0], cell[1]])
-                    if w is not None:
-                        wide_scores[i] = wide_scorers[p.value](w[:, cell[0], cell[1]].numpy())
+            for i, (r, c) in class_cells(objects, p.category, pcr, height, width):
+                scores[i] = scorers[p.value](m[:, r, c].numpy())
+                prompt_scores[i] = float(score_map[r, c])
+                if w is not None:
+                    wide_scores[i] = wide_scorers[p.value](w[:, r, c].numpy())
             records['linear ceiling'].append((p.value, p.referents, scores))
             records['prompt discriminant'].append((p.value, p.referents, prompt_scores))
             if w is not None:

@@ -93,6 +93,12 @@ def _previous(motion: Optional[dict] = None, **prior) -> dict:
     )
 
 
+def _ext7(**prior) -> dict:
+    """PromptHeatmapPrior options of the 3 x 3 / 7 x 7 form (window means over 3 x 3 cells,
+    extremes over 7 x 7) with ``prior`` besides (a new dict each call)."""
+    return dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), **prior)
+
+
 #: lr_mult of the prior's hashed word and quantity tables (custom_keys of the optimizer)
 SPARSE_TABLES_5X = {
     f'heatmap_prior.{name}': 5.0
@@ -113,15 +119,13 @@ VARIANTS = {
     'ggf-php-no-base-loss': dict(config='php', prior=dict(base_loss_weight=0.0)),
     'ggf-php-motion3': dict(config='php', prior=dict(motion_map=dict(kernel=3, extremes=False))),
     # means over 3 x 3 cells, extremes over 7 x 7
-    'ggf-php-motion3-ext7': dict(
-        config='php', prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7))
-    ),
+    'ggf-php-motion3-ext7': dict(config='php', prior=_ext7()),
     # the 3 x 3 / 7 x 7 checkpoint read out with its prior scaled (0: the head alone) or with
     # the cells within 1 logit of the prompt's best keeping the head's score
     **{
         f'ggf-php-motion3-ext7-{name}-at-test': dict(
             config='php',
-            prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), **option),
+            prior=_ext7(**option),
             checkpoint_of='ggf-php-motion3-ext7',
         )
         for name, option in (
@@ -138,10 +142,7 @@ VARIANTS = {
     **{
         f'ggf-php-motion3-ext7-rank{w}{"-all" if every else ""}'.replace('rank1', 'rank'): dict(
             config='php',
-            prior=dict(
-                motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
-                rank_loss_weight=float(w),
-            ),
+            prior=_ext7(rank_loss_weight=float(w)),
             **(dict(all_distractors=True) if every else {}),
         )
         for w in (1, 4)
@@ -152,11 +153,7 @@ VARIANTS = {
     **{
         f'ggf-php-motion3-ext7{rank}-std': dict(
             config='php',
-            prior=dict(
-                motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
-                standardize_motion=True,
-                rank_loss_weight=weight,
-            ),
+            prior=_ext7(standardize_motion=True, rank_loss_weight=weight),
         )
         for rank, weight in (('', 0.0), ('-rank', 1.0))
     },
@@ -165,10 +162,8 @@ VARIANTS = {
     **{
         f'ggf-php-motion3-ext7{rank}-disc': dict(
             config='php',
-            prior=dict(
-                motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
-                motion_discriminant=dict(shrinkage=5.0, ridge=0.1),
-                rank_loss_weight=weight,
+            prior=_ext7(
+                motion_discriminant=dict(shrinkage=5.0, ridge=0.1), rank_loss_weight=weight
             ),
         )
         for rank, weight in (('', 0.0), ('-rank', 1.0))
@@ -176,33 +171,24 @@ VARIANTS = {
     # ... its coefficient's constant starting at 8 logits per unit of the score, not 1
     'ggf-php-motion3-ext7-disc8': dict(
         config='php',
-        prior=dict(
-            motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
-            motion_discriminant=dict(shrinkage=5.0, ridge=0.1, scale_init=8.0),
-        ),
+        prior=_ext7(motion_discriminant=dict(shrinkage=5.0, ridge=0.1, scale_init=8.0)),
     ),
     # ... and the motion coefficients (and the words' own rows) at 5x the prior's 5x
     'ggf-php-motion3-ext7-rank-all-motion-lr5': dict(
         config='php',
-        prior=dict(
-            motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), rank_loss_weight=1.0
-        ),
+        prior=_ext7(rank_loss_weight=1.0),
         all_distractors=True,
         lr_mults={f'heatmap_prior.{n}': 25.0 for n in ('w_motion', 'word_coefficients')},
     ),
     # the sum's losses train the prior only; the head learns from its loss before the prior
     'ggf-php-motion3-ext7-detach': dict(
         config='php',
-        prior=dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), detach_head=True),
+        prior=_ext7(detach_head=True),
     ),
     **{
         f'ggf-php-motion3-ext7-detach-scale{k}-at-test': dict(
             config='php',
-            prior=dict(
-                motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
-                detach_head=True,
-                test_scale=float(k),
-            ),
+            prior=_ext7(detach_head=True, test_scale=float(k)),
             checkpoint_of='ggf-php-motion3-ext7-detach',
         )
         for k in ('0', '0.5')

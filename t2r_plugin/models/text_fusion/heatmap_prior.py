@@ -585,11 +585,17 @@ class PromptHeatmapPrior(BaseModule):
                 f'themselves, one per map (got {None if prompts is None else len(prompts)} '
                 f'for {p.shape[0]})'
             )
-        return p + self.words(*(bags if bags is not None else self._word_bags(prompts, p.device)))
+        if bags is None:
+            bags = self._word_bags(self._word_ids(prompts), p.device)
+        return p + self.words(*bags)
 
-    def _word_bags(self, prompts: Sequence[str], device: torch.device) -> Tuple[Tensor, Tensor]:
+    def _word_ids(self, prompts: Sequence[str]) -> List[List[int]]:
+        """Per prompt its hashed word bucket ids (:func:`hashed_word_ids`)."""
+        return [hashed_word_ids(str(q), self.word_buckets) for q in prompts]
+
+    @staticmethod
+    def _word_bags(ids: List[List[int]], device: torch.device) -> Tuple[Tensor, Tensor]:
         """The prompts' word ids, flat, and the offset of each prompt's (for EmbeddingBag)."""
-        ids = [hashed_word_ids(str(q), self.word_buckets) for q in prompts]
         flat = torch.tensor([i for row in ids for i in row], dtype=torch.long, device=device)
         offsets = torch.tensor(
             [0] + [len(row) for row in ids[:-1]], dtype=torch.long, device=device
@@ -638,10 +644,13 @@ class PromptHeatmapPrior(BaseModule):
                 f'for {x.shape[0]} maps (expected width {self.text_channels})'
             )
         b, _, h, w = x.shape
-        # the prompts' hashed words, once for the word table and the words' own coefficients
-        bags = None
-        if self.words is not None and prompts is not None and len(prompts) == b:
-            bags = self._word_bags(prompts, x.device)
+        # the prompts' hashed words, once for the word table, the words' own coefficients and
+        # the motion discriminant
+        ids = bags = None
+        if self.word_buckets and prompts is not None and len(prompts) == b:
+            ids = self._word_ids(prompts)
+            if self.words is not None:
+                bags = self._word_bags(ids, x.device)
         p = self.prompt_vector(text, prompts, bags)  # (B, T)
         pos = self.position_encoding(h, w, x.device).to(x.dtype)  # (K, H, W)
         # The place and content terms over the square root of the number of maps they sum
@@ -675,9 +684,8 @@ class PromptHeatmapPrior(BaseModule):
             read = motion if self.motion_norm is None else self._standardized(motion)
             bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, read) / math.sqrt(self.num_motion)
             if self.motion_discriminant is not None:
-                if prompts is None or len(prompts) != b:
+                if ids is None:
                     raise ValueError('PromptHeatmapPrior: motion_discriminant needs the prompts')
-                ids = [hashed_word_ids(str(q), self.word_buckets) for q in prompts]
                 score = self.motion_discriminant.score(motion, ids)  # (B, H, W), no gradient
                 scale = self.w_discriminant(p)  # (B, N)
                 bias = bias + scale[:, :, None, None] * score[:, None]

@@ -95,7 +95,7 @@ class WordMotionDiscriminant(nn.Module):
             self.cell_sum += cells.sum(0)
             self.cell_outer += cells.T @ cells
             self.cell_count += len(cells)
-            rows = torch.tensor(sorted(set(int(i) for i in ids)), device=self.cell_sum.device)
+            rows = self._rows(ids)
             if len(ref):
                 self.referent_sum[rows] += ref.to(self.cell_sum).sum(0)
                 self.referent_count[rows] += len(ref)
@@ -103,7 +103,11 @@ class WordMotionDiscriminant(nn.Module):
                 self.distractor_sum[rows] += dis.to(self.cell_sum).sum(0)
                 self.distractor_count[rows] += len(dis)
 
-    def standardisation(self) -> tuple:
+    def _rows(self, ids: Sequence[int]) -> Tensor:
+        """The distinct bucket ids of a prompt's words, as an index (a word counted once)."""
+        return torch.tensor(sorted(set(int(i) for i in ids)), device=self.cell_sum.device)
+
+    def standardisation(self) -> Tuple[Tensor, Tensor]:
         """The observed cells' mean ``(M,)`` and standard deviation ``(M,)`` (float64)."""
         n = self.cell_count.clamp(min=1.0)
         mean = self.cell_sum / n
@@ -134,7 +138,7 @@ class WordMotionDiscriminant(nn.Module):
         corr = cov / torch.outer(std, std)
         solve = corr + self.ridge * torch.eye(m, dtype=corr.dtype, device=device)
         for k, ids in enumerate(word_ids):
-            rows = torch.tensor(sorted(set(int(i) for i in ids)), device=device)
+            rows = self._rows(ids)
             pos, neg = self.referent_count[rows], self.distractor_count[rows]
             seen = (pos > 0) & (neg > 0)
             if not seen.any():
