@@ -165,3 +165,89 @@ def test_the_doppler_channels_tell_the_grammar_s_motion_classes_apart():
     mean = {m: torch.stack(v).mean(0) for m, v in by_motion.items()}
     assert mean['approaching'][1] < -0.3 and mean['moving_away'][1] > 0.3
     assert mean['stationary'][3] < 0.05 < 0.1 < mean['crossing'][3]
+
+
+def rigid_returns(center, velocity, spread, n=30, seed=0, noise=0.0):
+    """Single-scan returns of a rigid body at ``center`` moving at ``velocity`` (m/s): each
+    return's compensated radial velocity is the velocity along its own line of sight."""
+    rng = np.random.default_rng(seed)
+    xy = np.asarray(center) + rng.uniform(-spread, spread, size=(n, 2))
+    unit = xy / np.linalg.norm(xy, axis=1, keepdims=True)
+    v = unit @ np.asarray(velocity) + rng.normal(0, noise, n) if noise else unit @ velocity
+    pts = np.zeros((n, 7), dtype=np.float32)
+    pts[:, :2], pts[:, 2], pts[:, 5] = xy, 0.5, v
+    return pts
+
+
+def test_the_doppler_profile_reads_a_crossing_body_s_tangential_speed_from_one_scan():
+    """A body 10 m ahead crossing at 6 m/s: its returns' radial velocities vary with azimuth
+    by the tangential speed (m/s per rad); the window's slope finds it, against numpy."""
+    pts = rigid_returns((10.5, 0.5), (0.0, 6.0), spread=0.9)
+    cloud = [torch.from_numpy(pts)]
+    out = radar_motion_map(
+        cloud, PCR, 20, 20, kernel=3, velocity_scale=1.0, doppler_profile=True, profile_ridge=1e-9
+    )
+    assert (
+        out.shape
+        == (1, motion_channels(False, True), 20, 20)
+        == (1, NUM_MOTION_CHANNELS + 2, 20, 20)
+    )
+    assert torch.equal(
+        out[:, :NUM_MOTION_CHANNELS],
+        radar_motion_map(cloud, PCR, 20, 20, kernel=3, velocity_scale=1.0),
+    )
+    spread, tangential = out[0, NUM_MOTION_CHANNELS:, 10, 10].tolist()  # the body's cell
+    theta = np.arctan2(pts[:, 1], pts[:, 0]).astype(np.float64)
+    v = pts[:, 5].astype(np.float64)
+    slope = np.cov(theta, v, bias=True)[0, 1] / np.var(theta)
+    assert tangential == pytest.approx(abs(slope), rel=1e-3)
+    # the velocity's component across the line of sight at the body's azimuth
+    az = math.atan2(0.5, 10.5)
+    assert tangential == pytest.approx(6.0 * math.cos(az), rel=0.02)
+    assert spread == pytest.approx(v.std(), rel=1e-3)
+    # the trail needs scans: one scan gives it none, the profile still reads the speed
+    assert out[0, 5, 10, 10] == 0
+    # a wider window; the ridge (rad²) shrinks a slope read over little azimuth
+    wide = radar_motion_map(
+        cloud, PCR, 20, 20, doppler_profile=True, profile_kernel=5, velocity_scale=1.0
+    )
+    assert wide[0, -1, 10, 10] == pytest.approx(6.0 * math.cos(az), rel=0.05)
+    dev = float(((theta - theta.mean()) ** 2).sum())
+    shrunk = radar_motion_map(
+        cloud, PCR, 20, 20, doppler_profile=True, profile_ridge=dev, velocity_scale=1.0
+    )
+    assert shrunk[0, -1, 10, 10] == pytest.approx(tangential / 2, rel=1e-3)
+
+
+def test_the_doppler_profile_tells_a_moving_body_from_a_standing_one():
+    """Radial motion gives no slope; a standing body neither slope nor spread; the spread of
+    the limbs' and wheels' micro-Doppler does not depend on the direction of motion."""
+    radial = rigid_returns(
+        (10.5, 0.5), (6.0 * 10.5 / math.hypot(10.5, 0.5), 6.0 * 0.5 / math.hypot(10.5, 0.5)), 0.9
+    )
+    standing = rigid_returns((10.5, 0.5), (0.0, 0.0), 0.9, noise=0.05, seed=1)
+    limbs = rigid_returns((10.5, 0.5), (0.0, 1.2), 0.3, noise=0.4, seed=2)
+    cell = {}
+    for name, pts in (('radial', radial), ('standing', standing), ('limbs', limbs)):
+        out = radar_motion_map(
+            [torch.from_numpy(pts)], PCR, 20, 20, doppler_profile=True, velocity_scale=1.0
+        )
+        cell[name] = out[0, NUM_MOTION_CHANNELS:, 10, 10].tolist()
+    assert cell['radial'][1] < 0.2 and cell['standing'][1] < 0.5
+    assert cell['standing'][0] < 0.07 < 0.3 < cell['limbs'][0]
+    # no returns, or fewer than three, in the window: 0, not NaN
+    few = radar_motion_map([torch.from_numpy(radial[:2])], PCR, 20, 20, doppler_profile=True)
+    assert torch.isfinite(few).all() and few[0, -1].abs().max() == 0
+    assert not radar_motion_map([None], PCR, 4, 4, doppler_profile=True).any()
+
+
+@pytest.mark.parametrize(
+    'kw, match',
+    [
+        (dict(profile_kernel=2), 'profile_kernel must be odd'),
+        (dict(profile_ridge=0.0), 'profile_ridge'),
+    ],
+)
+def test_bad_doppler_profile_options_are_a_clear_error(kw, match):
+    with pytest.raises(ValueError, match=match):
+        radar_motion_map([torch.zeros(3, 7)], PCR, 4, 4, doppler_profile=True, **kw)

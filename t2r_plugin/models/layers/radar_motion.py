@@ -25,7 +25,19 @@ a ``kernel x kernel`` window of cells around it (an object's centre cell need no
   per-cell mean magnitude. A window mean is diluted by the static returns around an object,
   and a moving-away object's returns lie on its rear face and its earlier positions, all
   nearer the sensor than its centre: a window wide enough to reach them averages in more
-  road. The window's extremes of cell means are not diluted.
+  road. The window's extremes of cell means are not diluted;
+* with ``doppler_profile=True``, two more, over a window of ``profile_kernel`` cells (by
+  default ``kernel``): the spread (standard deviation) of the points' compensated radial
+  velocities, and the magnitude of the tangential velocity read from how the radial velocity
+  varies with azimuth across the window. A rigid body moving at ``v`` gives a return at
+  azimuth ``θ`` the radial velocity ``v_r(θ) = v_x cos θ + v_y sin θ``, whose derivative
+  ``dv_r/dθ`` is the velocity's tangential component: the least-squares slope of ``v_r``
+  against ``θ`` (m/s per rad), shrunk towards 0 by a ridge of ``profile_ridge`` rad² where
+  the returns span little azimuth. It needs one scan only, and unlike the trail it is not
+  biased towards 0 by a window smaller than the object (a car crossing 20 m ahead at 7 m/s
+  changes its returns' radial velocity by 0.35 m/s per metre of its side, cars' Doppler noise
+  is 0.05 m/s in the synthetic set). The spread tells a pedestrian's or cyclist's limbs and
+  wheels (micro-Doppler) from a standing one, whose returns all share one velocity.
 
 Velocities are divided by ``velocity_scale`` (m/s) so that the channels are about unit size.
 """
@@ -44,12 +56,18 @@ __all__ = ['NUM_MOTION_CHANNELS', 'motion_channels', 'radar_motion_map']
 NUM_MOTION_CHANNELS = 8
 #: Channels ``extremes=True`` adds after them.
 NUM_EXTREME_CHANNELS = 3
+#: Channels ``doppler_profile=True`` adds after those.
+NUM_PROFILE_CHANNELS = 2
 _MIN_TIME_VARIANCE = 0.1  # scans²: below this a window has (about) one scan, no trail
 
 
-def motion_channels(extremes: bool = False) -> int:
+def motion_channels(extremes: bool = False, doppler_profile: bool = False) -> int:
     """How many channels :func:`radar_motion_map` gives with these options."""
-    return NUM_MOTION_CHANNELS + (NUM_EXTREME_CHANNELS if extremes else 0)
+    return (
+        NUM_MOTION_CHANNELS
+        + (NUM_EXTREME_CHANNELS if extremes else 0)
+        + (NUM_PROFILE_CHANNELS if doppler_profile else 0)
+    )
 
 
 def radar_motion_map(
@@ -64,6 +82,9 @@ def radar_motion_map(
     velocity_scale: float = 5.0,
     extremes: bool = False,
     extremes_kernel: Optional[int] = None,
+    doppler_profile: bool = False,
+    profile_kernel: Optional[int] = None,
+    profile_ridge: float = 1e-3,
 ) -> Tensor:
     """Per-cell Doppler and trail velocity of the radar points of every sample.
 
@@ -85,17 +106,30 @@ def radar_motion_map(
         extremes_kernel (int, optional): Odd window size in cells of the extremes (None: the
             same as ``kernel``): the means can stay local to the cell while the extremes reach
             an object's rear face and earlier positions.
+        doppler_profile (bool): Add the Doppler spread and the tangential velocity of the
+            radial velocity's azimuth profile (module docstring).
+        profile_kernel (int, optional): Odd window size in cells of those two (None: the same
+            as ``kernel``).
+        profile_ridge (float): Ridge (rad²) added to the summed squared azimuth deviations of
+            the profile's slope: a window whose returns span ``Σ(θ - θ̄)²`` rad² keeps the
+            share ``Σ(θ - θ̄)² / (Σ(θ - θ̄)² + profile_ridge)`` of its slope.
 
     Returns:
-        Tensor: ``(B, motion_channels(extremes), H, W)``.
+        Tensor: ``(B, motion_channels(extremes, doppler_profile), H, W)``.
 
     Raises:
         ValueError: A cloud without the columns, an even or non-positive kernel, or a
-            non-positive scan period or scale.
+            non-positive scan period, scale or ridge.
     """
     if extremes_kernel is None:
         extremes_kernel = kernel
-    for name, k in (('kernel', kernel), ('extremes_kernel', extremes_kernel)):
+    if profile_kernel is None:
+        profile_kernel = kernel
+    for name, k in (
+        ('kernel', kernel),
+        ('extremes_kernel', extremes_kernel),
+        ('profile_kernel', profile_kernel),
+    ):
         if k < 1 or k % 2 == 0:
             raise ValueError(f'radar_motion_map: {name} must be odd and positive, got {k}')
     if scan_period <= 0 or velocity_scale <= 0:
@@ -103,12 +137,15 @@ def radar_motion_map(
             f'radar_motion_map: scan_period and velocity_scale must be positive, got '
             f'{scan_period} and {velocity_scale}'
         )
+    if profile_ridge <= 0:
+        raise ValueError(f'radar_motion_map: profile_ridge must be positive, got {profile_ridge}')
     x0, y0, _, x1, y1, _ = (float(v) for v in point_cloud_range)
     device = next((p.device for p in points if p is not None), torch.device('cpu'))
     sums: List[Tensor] = []
     # per cell: n, Σv, Σ|v|, Σt, Σt², Σx, Σy, Σtx, Σty (t in s, x and y in m; float32 keeps the
-    # covariances to ~1e-6 m·s at 50 m)
-    num_sums = 9
+    # covariances to ~1e-6 m·s at 50 m), then for the profile Σv², Σθ, Σθ², Σθv (θ the azimuth,
+    # rad, within ±π/2 in front: float32 keeps Σ(θ - θ̄)² to ~1e-6 rad² for 100 returns)
+    num_sums = 13
     for i, pts in enumerate(points):
         canvas = torch.zeros(num_sums, height * width, device=device)
         if pts is not None and pts.shape[0]:
@@ -128,10 +165,32 @@ def radar_motion_map(
             t = pts[:, time_column] if time_column is not None else torch.zeros_like(pts[:, 0])
             t = torch.nan_to_num(t) * scan_period
             x, y, v = pts[:, 0], pts[:, 1], pts[:, velocity_column]
-            values = torch.stack([torch.ones_like(v), v, v.abs(), t, t * t, x, y, t * x, t * y])
+            theta = torch.atan2(y, x)
+            values = torch.stack(
+                [
+                    torch.ones_like(v),
+                    v,
+                    v.abs(),
+                    t,
+                    t * t,
+                    x,
+                    y,
+                    t * x,
+                    t * y,
+                    v * v,
+                    theta,
+                    theta * theta,
+                    theta * v,
+                ]
+            )
             canvas.index_add_(1, row * width + col, values)
         sums.append(canvas.view(num_sums, height, width))
-    s = torch.stack(sums)  # (B, 9, H, W)
+    s = torch.stack(sums)  # (B, 13, H, W)
+    profile = (
+        _doppler_profile(s, profile_kernel, profile_ridge) / velocity_scale
+        if doppler_profile
+        else None
+    )
     extreme = None
     if extremes:
         cell_n = s[:, 0].clamp(min=1.0)
@@ -140,9 +199,7 @@ def radar_motion_map(
         cells = torch.stack([cell_v.clamp(min=0), (-cell_v).clamp(min=0), cell_abs], 1)
         extreme = F.max_pool2d(cells, extremes_kernel, stride=1, padding=extremes_kernel // 2)
         extreme = extreme / velocity_scale
-    # window sums
-    s = F.avg_pool2d(s, kernel, stride=1, padding=kernel // 2, count_include_pad=True)
-    s = s * (kernel * kernel)
+    s = _window_sums(s[:, :9], kernel)
     n = s[:, 0]
     safe = n.clamp(min=1.0)
     mean_v = s[:, 1] / safe
@@ -176,6 +233,30 @@ def radar_motion_map(
         ],
         dim=1,
     )
-    if extreme is not None:
-        out = torch.cat([out, extreme], 1)
-    return out
+    return torch.cat([out] + [c for c in (extreme, profile) if c is not None], 1)
+
+
+def _window_sums(s: Tensor, kernel: int) -> Tensor:
+    """Per-cell sums ``(B, K, H, W)`` pooled over the ``kernel x kernel`` window of cells."""
+    return F.avg_pool2d(s, kernel, stride=1, padding=kernel // 2) * (kernel * kernel)
+
+
+def _doppler_profile(s: Tensor, kernel: int, ridge: float) -> Tensor:
+    """Doppler spread and azimuth-profile tangential speed ``(B, 2, H, W)`` (m/s).
+
+    Args:
+        s (Tensor): The per-cell sums of :func:`radar_motion_map` ``(B, 13, H, W)``.
+        kernel (int): Window size in cells.
+        ridge (float): Added to ``Σ(θ - θ̄)²`` (rad²) before dividing.
+    """
+    w = _window_sums(s[:, [0, 1, 9, 10, 11, 12]], kernel)
+    n, sv, svv, st, stt, stv = w.unbind(1)
+    safe = n.clamp(min=1.0)
+    spread = (svv / safe - (sv / safe) ** 2).clamp(min=0).sqrt()
+    spread = torch.where(n >= 2, spread, torch.zeros_like(spread))
+    # Σ(θ - θ̄)(v - v̄) and Σ(θ - θ̄)²: the slope's numerator and denominator
+    cov = stv - st * sv / safe
+    var = (stt - st * st / safe).clamp(min=0)
+    slope = cov / (var + ridge)
+    tangential = torch.where(n >= 3, slope.abs(), torch.zeros_like(slope))
+    return torch.stack([spread, tangential], 1)
