@@ -20,8 +20,13 @@ with one box needs), for:
   channels, L2 1e-3) fitted on the prior's own radar motion map
   (:func:`~t2r_plugin.models.layers.radar_motion.radar_motion_map`, its options) at the centre
   cells of the training frames' objects: what a linear read-out of those channels can rank.
+* ``mlp ceiling``: the same with a one-hidden-layer network (32 ReLU units, L2 1e-3) in place
+  of the regression: whether the channels hold more than a linear read-out of them ranks.
 * ``ceiling + k5,k7`` (with ``--ceiling-kernels 5 7``): the same regression with the plain
   channels (no extremes) of those wider windows added to its features.
+* ``ceiling + doppler_profile=True,...`` (with ``--ceiling-motion-map doppler_profile=True
+  profile_kernel=7``): the same regression on the motion map with these options over the
+  prior's: whether further channels hold more of the motion.
 * ``prompt discriminant``: :class:`~t2r_plugin.models.text_fusion.motion_discriminant.
   WordMotionDiscriminant` (the prior's ``motion_discriminant``, shrinkage 5, ridge 0.1) fed
   with the training frames' prompts only: per prompt its referents against the referents of
@@ -101,6 +106,38 @@ def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
     )
 
 
+def fit_mlp(x: np.ndarray, y: np.ndarray, hidden: int = 32, l2: float = 1e-3, seed: int = 0):
+    """A standardised one-hidden-layer network ``y ~ x`` (``hidden`` ReLU units, full-batch
+    L-BFGS, L2 ``l2`` on its weights); returns its logit. What a non-linear read-out of the
+    same channels can rank."""
+    gen = torch.Generator().manual_seed(seed)
+    xt = torch.from_numpy(x).double()
+    mean, std = xt.mean(0), xt.std(0).clamp(min=1e-6)
+    z = (xt - mean) / std
+    w1 = torch.randn(z.shape[1], hidden, generator=gen, dtype=torch.float64) / z.shape[1] ** 0.5
+    params = [
+        w1.requires_grad_(),
+        torch.zeros(hidden, dtype=torch.float64, requires_grad=True),
+        torch.zeros(hidden, dtype=torch.float64, requires_grad=True),
+        torch.zeros(1, dtype=torch.float64, requires_grad=True),
+    ]
+    target = torch.from_numpy(y.astype(np.float64))
+    opt = torch.optim.LBFGS(params, max_iter=1000, line_search_fn='strong_wolfe')
+
+    def logit(f):
+        return torch.relu(f @ params[0] + params[1]) @ params[2] + params[3]
+
+    def closure():
+        opt.zero_grad()
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logit(z), target)
+        loss = loss + l2 * ((params[0] ** 2).sum() + (params[2] ** 2).sum())
+        loss.backward()
+        return loss
+
+    opt.step(closure)
+    return lambda f: float(logit((torch.from_numpy(f).double() - mean) / std).detach())
+
+
 def stack_cells(cells: List[torch.Tensor], channels: int) -> torch.Tensor:
     """``(N, M)`` from N cells' ``(M,)`` channels (``(0, M)`` for none)."""
     return torch.stack(cells) if cells else torch.zeros(0, channels)
@@ -148,7 +185,7 @@ def top1_accuracy(
 
 
 def main() -> None:
-    from mmengine.config import Config
+    from mmengine.config import Config, DictAction
 
     from t2r_plugin.apis import Talk2RadarInferencer
     from t2r_plugin.datasets.synthetic import synthesize_frame
@@ -172,10 +209,22 @@ def main() -> None:
         help='a further linear ceiling whose features add the plain channels of these window '
         'sizes (e.g. 5 7): whether wider windows hold more of the motion',
     )
+    parser.add_argument(
+        '--ceiling-motion-map',
+        nargs='+',
+        action=DictAction,
+        default={},
+        help='a further linear ceiling on the motion map with these radar_motion_map options '
+        "over the prior's (e.g. doppler_profile=True profile_kernel=7)",
+    )
     parser.add_argument('--out', type=Path, default=None, help='results folder')
     args = parser.parse_args()
     if any(k < 1 or k % 2 == 0 for k in args.ceiling_kernels):
         parser.error(f'--ceiling-kernels: odd window sizes >= 1, got {args.ceiling_kernels}')
+    try:  # the options' names and values, before anything loads
+        radar_motion_map([None], [0, 0, 0, 1, 1, 1], 1, 1, **args.ceiling_motion_map)
+    except (TypeError, ValueError) as err:
+        parser.error(f'--ceiling-motion-map: {err}')
     t0 = time.time()
     config, checkpoint = trained_run(args.run)
     cfg = Config.fromfile(config)
@@ -207,7 +256,7 @@ def main() -> None:
                         layer.bias.zero_()
             if getattr(prior, 'word_coefficients', None) is not None:
                 rows = prior.word_coefficients.weight.view(
-                    -1, prior.num_coef, prior.num_position + prior.num_motion
+                    -1, prior.num_coef, prior.num_position + prior.num_motion_read
                 )
                 rows[:, :, : prior.num_position] = 0
 
@@ -257,28 +306,38 @@ def main() -> None:
     height, width = outputs[0].shape[-2:]
     options = dict(prior.motion_map)
     wide = dict(options, extremes=False, extremes_kernel=None)  # the wider windows' means
+    # further ceilings: name -> the features of a frame's clipped cloud beside the prior's map
+    further = {}
+    if args.ceiling_kernels:
+        further['ceiling + k' + ',k'.join(map(str, args.ceiling_kernels))] = lambda pts, m: (
+            torch.cat(
+                [m]
+                + [
+                    radar_motion_map(pts, pcr, height, width, **dict(wide, kernel=k))[0]
+                    for k in args.ceiling_kernels
+                ]
+            )
+        )
+    if args.ceiling_motion_map:
+        extra = dict(options, **args.ceiling_motion_map)
+        name = 'ceiling + ' + ','.join(f'{k}={v}' for k, v in args.ceiling_motion_map.items())
+        further[name] = lambda pts, m: radar_motion_map(pts, pcr, height, width, **extra)[0]
 
     def frame_features(fr):
-        """A frame's motion map (the prior's options) and, with ``--ceiling-kernels``, that map
-        with the plain channels of the wider windows (else None), from one clipped cloud."""
+        """A frame's motion map (the prior's options) and the further ceilings' features, from
+        one clipped cloud."""
         points = [in_range(fr.points, pcr)]
         m = radar_motion_map(points, pcr, height, width, **options)[0]
-        if not args.ceiling_kernels:
-            return m, None
-        wider = [
-            radar_motion_map(points, pcr, height, width, **dict(wide, kernel=k))[0]
-            for k in args.ceiling_kernels
-        ]
-        return m, torch.cat([m] + wider)
+        return m, {name: features(points, m) for name, features in further.items()}
 
-    wider_name = 'ceiling + k' + ',k'.join(map(str, args.ceiling_kernels))
-    feats, labels, wider = [], [], []
+    feats, labels = [], []
+    further_feats = {name: [] for name in further}
     buckets = prior.word_buckets or 4096
     m_channels = int(prior.num_motion)
     disc = WordMotionDiscriminant(buckets, m_channels)
     for index in frame_ids(args.data_root, 'train', args.train_frames):
         fr = frame(index)
-        m, w = frame_features(fr)
+        m, extra_maps = frame_features(fr)
         cells = {}
         for i, o in enumerate(fr.objects):
             cell = centre_cell(o.kinematics, pcr, height, width)
@@ -286,8 +345,8 @@ def main() -> None:
                 cells[i] = m[:, cell[0], cell[1]]
                 feats.append(cells[i].numpy())
                 labels.append(MOTIONS.index(o.kinematics.motion))
-                if w is not None:
-                    wider.append(w[:, cell[0], cell[1]].numpy())
+                for name, f in extra_maps.items():
+                    further_feats[name].append(f[:, cell[0], cell[1]].numpy())
         for p in fr.prompts:  # what a training run sees: referents and frame distractors
             others = {j for q in fr.prompts if q is not p for j in q.referents}
             others -= set(p.referents)
@@ -298,26 +357,31 @@ def main() -> None:
             )
     feats, labels = np.array(feats), np.array(labels)
     scorers = {m: fit_logistic(feats, labels == k) for k, m in enumerate(MOTIONS)}
-    records['linear ceiling'], records['prompt discriminant'] = [], []
-    if args.ceiling_kernels:
-        wide_scorers = {
-            m: fit_logistic(np.array(wider), labels == k) for k, m in enumerate(MOTIONS)
-        }
-        records[wider_name] = []
+    mlp_scorers = {m: fit_mlp(feats, labels == k) for k, m in enumerate(MOTIONS)}
+    records['linear ceiling'], records['mlp ceiling'], records['prompt discriminant'] = [], [], []
+    further_scorers = {
+        name: {m: fit_logistic(np.array(f), labels == k) for k, m in enumerate(MOTIONS)}
+        for name, f in further_feats.items()
+    }
+    for name in further:
+        records[name] = []
     for fr, objects, prompts in val_frames:
-        m, w = frame_features(fr)
+        m, extra_maps = frame_features(fr)
         for p in prompts:
-            scores, prompt_scores, wide_scores = {}, {}, {}
+            scores, mlp_scores, prompt_scores = {}, {}, {}
+            further_scores = {name: {} for name in further}
             score_map = disc.score(m[None], [hashed_word_ids(p.text, buckets)])[0]
             for i, (r, c) in class_cells(objects, p.category, pcr, height, width):
                 scores[i] = scorers[p.value](m[:, r, c].numpy())
+                mlp_scores[i] = mlp_scorers[p.value](m[:, r, c].numpy())
                 prompt_scores[i] = float(score_map[r, c])
-                if w is not None:
-                    wide_scores[i] = wide_scorers[p.value](w[:, r, c].numpy())
+                for name, f in extra_maps.items():
+                    further_scores[name][i] = further_scorers[name][p.value](f[:, r, c].numpy())
             records['linear ceiling'].append((p.value, p.referents, scores))
+            records['mlp ceiling'].append((p.value, p.referents, mlp_scores))
             records['prompt discriminant'].append((p.value, p.referents, prompt_scores))
-            if w is not None:
-                records[wider_name].append((p.value, p.referents, wide_scores))
+            for name, sc in further_scores.items():
+                records[name].append((p.value, p.referents, sc))
     table = {key: pair_accuracy(recs) for key, recs in records.items()}
     top1 = {key: top1_accuracy(recs) for key, recs in records.items()}
     for title, count, figures in (('pairs', 'pairs', table), ('best object', 'prompts', top1)):
@@ -339,6 +403,7 @@ def main() -> None:
                 val_frames=args.val_frames,
                 train_frames=args.train_frames,
                 ceiling_kernels=args.ceiling_kernels,
+                ceiling_motion_map=args.ceiling_motion_map,
                 fitted_objects=len(labels),
             ),
             pair_accuracy={

@@ -55,18 +55,37 @@ def test_the_linear_ceiling_separates_a_separable_channel(bench):
     assert np.mean((blind > 0) == y) < 0.9
 
 
-def test_an_even_ceiling_window_is_refused_before_anything_loads(tmp_path):
+@pytest.mark.parametrize(
+    'options, message',
+    [
+        (['--ceiling-kernels', '5', '4'], '--ceiling-kernels: odd window sizes >= 1, got [5, 4]'),
+        (
+            ['--ceiling-motion-map', 'doppler_profile=True', 'profile_ridge=0'],
+            '--ceiling-motion-map: radar_motion_map: profile_ridge must be positive',
+        ),
+        (['--ceiling-motion-map', 'windows=3'], "unexpected keyword argument 'windows'"),
+    ],
+)
+def test_bad_ceiling_options_are_refused_before_anything_loads(tmp_path, options, message):
     done = subprocess.run(
-        [
-            sys.executable,
-            str(REPO / 'benchmarks' / 'motion_ranking.py'),
-            str(tmp_path),
-            str(tmp_path),
-        ]
-        + ['--ceiling-kernels', '5', '4'],
+        [sys.executable, str(REPO / 'benchmarks' / 'motion_ranking.py'), str(tmp_path)]
+        + [str(tmp_path)]
+        + options,
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert done.returncode == 2
-    assert '--ceiling-kernels: odd window sizes >= 1, got [5, 4]' in done.stderr
+    assert message in done.stderr
+
+
+def test_the_mlp_ceiling_selects_a_band_that_no_linear_read_out_can(bench):
+    """'Crossing' lies between 'stationary' and a radial mover on the Doppler channels: a band
+    of one channel. The network's read-out selects it, the regression's cannot."""
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-3.0, 3.0, size=(400, 2))
+    y = np.abs(x[:, 0]) < 1.0  # a third of the rows
+    net = bench.fit_mlp(x, y)
+    assert np.mean((np.array([net(row) for row in x]) > 0) == y) > 0.95
+    linear = bench.fit_logistic(x, y)
+    assert np.mean((np.array([linear(row) for row in x]) > 0) == y) < 0.75
