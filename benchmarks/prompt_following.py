@@ -93,10 +93,22 @@ def _previous(motion: Optional[dict] = None, **prior) -> dict:
     )
 
 
-def _ext7(**prior) -> dict:
+def _ext7(motion: Optional[dict] = None, **prior) -> dict:
     """PromptHeatmapPrior options of the 3 x 3 / 7 x 7 form (window means over 3 x 3 cells,
-    extremes over 7 x 7) with ``prior`` besides (a new dict each call)."""
-    return dict(motion_map=dict(kernel=3, extremes=True, extremes_kernel=7), **prior)
+    extremes over 7 x 7), further motion-map options ``motion`` and ``prior`` besides (a new
+    dict each call)."""
+    return dict(
+        motion_map=dict(kernel=3, extremes=True, extremes_kernel=7, **(motion or {})), **prior
+    )
+
+
+#: the radar_motion_map options of the Doppler profile (spread and azimuth-profile tangential
+#: speed over the means' 3 x 3 cells)
+DOPPLER_PROFILE = dict(doppler_profile=True, profile_kernel=3)
+#: PromptHeatmapPrior's per-cell MLP of the motion channels
+MOTION_ENCODER = dict(hidden=32, features=16)
+#: PromptHeatmapPrior's replay of past training steps' motion pairs
+MOTION_REPLAY = dict(capacity=4096, batch=64, loss_weight=1.0)
 
 
 #: lr_mult of the prior's hashed word and quantity tables (custom_keys of the optimizer)
@@ -172,6 +184,33 @@ VARIANTS = {
     'ggf-php-motion3-ext7-disc8': dict(
         config='php',
         prior=_ext7(motion_discriminant=dict(shrinkage=5.0, ridge=0.1, scale_init=8.0)),
+    ),
+    # the motion term reading a per-cell MLP of the channels, the Doppler profile's two
+    # channels, or both
+    'ggf-php-motion3-ext7-enc': dict(config='php', prior=_ext7(motion_encoder=MOTION_ENCODER)),
+    # ... its checkpoint with the prior's output scaled at test time: every margin between a
+    # prompt's best cell and the others multiplied by k
+    **{
+        f'ggf-php-motion3-ext7-enc-scale{k}-at-test': dict(
+            config='php',
+            prior=_ext7(motion_encoder=MOTION_ENCODER, test_scale=float(k)),
+            checkpoint_of='ggf-php-motion3-ext7-enc',
+        )
+        for k in ('2', '4')
+    },
+    # ... and the motion term also ranked on 64 replayed pairs of past training steps a step,
+    # with the frame's other prompts' referents as distractors or every object it leaves out
+    **{
+        f'ggf-php-motion3-ext7-enc-replay{"-all" if every else ""}': dict(
+            config='php',
+            prior=_ext7(motion_encoder=MOTION_ENCODER, motion_replay=MOTION_REPLAY),
+            **(dict(all_distractors=True) if every else {}),
+        )
+        for every in (False, True)
+    },
+    'ggf-php-motion3-ext7-prof': dict(config='php', prior=_ext7(DOPPLER_PROFILE)),
+    'ggf-php-motion3-ext7-prof-enc': dict(
+        config='php', prior=_ext7(DOPPLER_PROFILE, motion_encoder=MOTION_ENCODER)
     ),
     # ... and the motion coefficients (and the words' own rows) at 5x the prior's 5x
     'ggf-php-motion3-ext7-rank-all-motion-lr5': dict(

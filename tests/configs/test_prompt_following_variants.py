@@ -71,3 +71,43 @@ def test_discriminant_variants_build_a_prior_whose_coefficient_starts_at_their_s
     prior.init_weights()
     assert prior.motion_discriminant is not None
     assert not prior.w_discriminant.weight.any() and (prior.w_discriminant.bias == scale).all()
+
+
+@pytest.mark.parametrize(
+    'variant, channels, encoded',
+    [
+        ('ggf-php-motion3-ext7-enc', 11, 16),
+        ('ggf-php-motion3-ext7-prof', 13, 0),
+        ('ggf-php-motion3-ext7-prof-enc', 13, 16),
+        ('ggf-php-motion3-ext7-enc-replay', 11, 16),
+    ],
+)
+def test_encoder_profile_and_replay_variants_build_the_prior_they_name(
+    bench, variant, channels, encoded
+):
+    from mmdet3d.registry import MODELS
+
+    cfg = bench.variant_config(variant, str(REPO / 'unused'), str(REPO / 'unused'), 4, 0, None)
+    motion_map = cfg.model.heatmap_prior.motion_map
+    # the 3 x 3 / 7 x 7 form's windows kept, the shipped config's columns and units kept
+    assert (motion_map.kernel, motion_map.extremes_kernel) == (3, 7)
+    assert motion_map.velocity_scale == 1.0 and motion_map.time_column == 6
+    init_default_scope('mmdet3d')
+    prior = MODELS.build(
+        dict(
+            cfg.model.heatmap_prior,
+            num_classes=3,
+            in_channels=cfg.model.pts_bbox_head.in_channels,
+            text_channels=32,
+        )
+    )
+    assert prior.num_motion == channels and prior.num_motion_read == channels + encoded
+    assert (prior.motion_encoder is not None) == bool(encoded)
+    replays = 'replay' in variant
+    assert (prior.motion_replay is not None) == replays
+    if replays:
+        assert (prior.motion_replay.capacity, prior.replay_batch) == (4096, 64)
+        # -all: the same prior, every object the prompt leaves out a distractor (the
+        # every-object infos are built from a set: the first test above)
+        every = bench.VARIANTS[f'{variant}-all']
+        assert every == dict(bench.VARIANTS[variant], all_distractors=True)

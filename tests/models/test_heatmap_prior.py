@@ -798,3 +798,83 @@ def test_a_detector_hands_its_heatmap_to_a_prior_that_reads_candidates():
         model.predict(data['inputs'], data['data_samples'])
     x, _, _, _, heatmap = seen[0]
     assert heatmap is not None and heatmap.shape == (1, 3) + x.shape[2:]
+
+
+def _motion_objects(velocities, height=16, width=16):
+    """One radar cloud: four single-scan returns at each of three BEV cells far apart, the
+    i-th with compensated radial velocity ``velocities[i]`` (m/s); their ``(row, col)``."""
+    rows, cells = [], []
+    for i, v in enumerate(velocities):
+        x, y = 8.0 + 16.0 * i, 0.0  # columns 2, 7, 12 of 16 over 51.2 m; row 8
+        cells.append((int((y + 25.6) / 51.2 * height), int(x / 51.2 * width)))
+        for j in range(4):
+            rows.append([x + 0.3 * j, y + 0.2 * j, 0.0, 1.0, 0.0, v, 0.0])
+    return torch.tensor(rows), cells
+
+
+def test_the_motion_encoder_s_features_are_read_beside_the_channels():
+    """``motion_encoder=dict(hidden, features)``: the motion term reads the encoder's features
+    after the channels, the words' own rows and the prompt's coefficients both; empty cells get
+    nothing from either; every parameter gets a gradient once the coefficients are not 0."""
+    torch.manual_seed(0)
+    kw = dict(word_buckets=64, motion_map=dict(kernel=3, extremes=True, extremes_kernel=7))
+    prior = build(motion_encoder=dict(hidden=8, features=5), **kw)
+    plain = build(**kw)
+    assert prior.num_motion == plain.num_motion == 11 and prior.num_motion_read == 16
+    assert prior.w_motion.out_features == 3 * 16
+    assert prior.word_coefficients.embedding_dim == plain.word_coefficients.embedding_dim + 3 * 5
+    cloud, cells = _motion_objects([0.0, 1.0, 4.0])
+    x = torch.randn(2, 8, 16, 16)
+    text = random_text_features(2)
+    prompts = ['cars crossing the road', 'cars that are stationary']
+    prior.train()
+    assert not prior(x, text, prompts, [cloud, cloud]).any()  # coefficients start at 0
+    for name, param in prior.named_parameters():
+        if 'weight' in name and not param.any():  # the zero-initialised maps, as after a step
+            nn.init.normal_(param, std=0.1)
+    bias = prior(x, text, prompts, [cloud, cloud])
+    bias.square().mean().backward()
+    missing = [n for n, p in prior.named_parameters() if p.grad is None or not p.grad.any()]
+    assert not missing, missing
+    # the motion term alone: nothing where no radar point is within the windows
+    only_motion = build(motion_encoder=dict(hidden=8, features=5), **kw).eval()
+    nn.init.normal_(only_motion.w_motion.weight, std=0.1)
+    with torch.no_grad():
+        out = only_motion(x, text, prompts, [cloud, cloud])
+    assert out[:, :, 0, 0].abs().max() == 0 and out[:, :, 8, 7].abs().min() > 0
+    with pytest.raises(ValueError, match='motion_encoder needs motion_map'):
+        build(motion_encoder=dict(hidden=8))
+    with pytest.raises(ValueError, match='positive hidden and features'):
+        build(motion_encoder=dict(hidden=8, layers=2), **kw)
+
+
+@pytest.mark.parametrize('encoder', [False, True])
+def test_only_the_motion_encoder_can_rank_a_middle_doppler_over_both_ends(encoder):
+    """Standing (0 m/s), "crossing" (1 m/s radial) and approaching-like (4 m/s) returns of
+    one point count: every channel of the motion map is then affine in the velocity, so no
+    coefficients of the channels alone rank the middle object over both others, whatever they
+    are trained to; the encoder's features can."""
+    torch.manual_seed(0)
+    kw = dict(n=1, suppress=None, motion_map=dict(kernel=3, extremes=True, extremes_kernel=7))
+    if encoder:
+        kw['motion_encoder'] = dict(hidden=16, features=8)
+    prior = build(**kw).train()
+    cloud, cells = _motion_objects([0.0, 1.0, 4.0])
+    x = torch.zeros(1, 8, 16, 16)
+    text = random_text_features(1)
+    params = list(prior.w_motion.parameters())
+    if encoder:
+        params += list(prior.motion_encoder.parameters())
+    opt = torch.optim.Adam(params, lr=0.05)
+    for _ in range(300):
+        out = prior(x, text, None, [cloud])[0, 0]
+        scores = torch.stack([out[r, c] for r, c in cells])
+        loss = nn.functional.softplus(scores[[0, 2]] - scores[1]).sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    prior.eval()
+    with torch.no_grad():
+        out = prior(x, text, None, [cloud])[0, 0]
+    standing, crossing, radial = (float(out[r, c]) for r, c in cells)
+    assert (crossing > max(standing, radial) + 1.0) == encoder

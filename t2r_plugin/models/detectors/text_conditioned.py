@@ -553,25 +553,32 @@ class TextConditionedMixin:
         return row[inside], col[inside], label[inside]
 
     def _observe_motion(self, referents: list, distractors: list) -> None:
-        """Add the batch's motion channels at its objects' centre cells to the statistics.
+        """Hand the heatmap prior the batch's motion channels at its objects' centre cells.
 
-        The referents' and the distractors' cells of each sample, to the heatmap prior's
-        ``motion_discriminant`` (with the sample's prompt's word ids).
+        The referents' and the distractors' cells of each sample, to the prior's
+        ``motion_discriminant`` statistics (with the sample's prompt's word ids) and to its
+        ``motion_replay`` (with the word ids, the prompt vector and the objects' classes).
         """
         observation, self._prior_motion_observation = self._prior_motion_observation, None
         if observation is None:
             raise RuntimeError(f'{type(self).__name__}: the heatmap prior ran no motion map')
-        motion, word_ids = observation
+        motion, word_ids, prompts = observation
         _, _, height, width = motion.shape
         train_cfg = self._prior_head.train_cfg
-        cells = []
+        cells, labels = [], []
         for group in (referents, distractors):
-            per_sample = []
+            per_sample, per_label = [], []
             for k, gt in enumerate(group):
-                row, col, _ = self._object_cells(gt, train_cfg, height, width, motion.device)
+                row, col, label = self._object_cells(gt, train_cfg, height, width, motion.device)
                 per_sample.append(motion[k][:, row, col].T)
+                per_label.append(label)
             cells.append(per_sample)
-        self.heatmap_prior.motion_discriminant.observe(word_ids, *cells)
+            labels.append(per_label)
+        prior = self.heatmap_prior
+        if prior.motion_discriminant is not None:
+            prior.motion_discriminant.observe(word_ids, *cells)
+        if prior.motion_replay is not None:
+            prior.motion_replay.add(word_ids, prompts, *cells, *labels)
 
     def _prior_losses(
         self, batch_data_samples: List[Det3DDataSample], distractors: Optional[list] = None
@@ -604,19 +611,23 @@ class TextConditionedMixin:
         bases, self._prior_bases = self._prior_bases, None
         gate, self._prior_gate_logits = self._prior_gate_logits, None
         gts = [s.gt_instances_3d for s in batch_data_samples]
-        if getattr(prior, 'motion_discriminant', None) is not None:
+        if getattr(prior, 'observes_motion', False):
             self._observe_motion(
                 gts, distractors if distractors is not None else [gt[:0] for gt in gts]
             )
         weights = dict(prior=prior.loss_weight, base=getattr(prior, 'base_loss_weight', 0.0))
         gate_weight = getattr(prior, 'gate_loss_weight', 0.0)
         rank_weight = getattr(prior, 'rank_loss_weight', 0.0)
+        losses = {}
+        if getattr(prior, 'motion_replay', None) is not None:
+            replay = prior.motion_replay_loss()
+            if replay is not None:
+                losses['loss_prior_motion_replay'] = replay
         if not any(w > 0 for w in (*weights.values(), gate_weight, rank_weight)):
-            return {}
+            return losses
         if biases is None:
             raise RuntimeError(f'{type(self).__name__}: the head ran no heatmap prior')
         head = self._prior_head
-        losses = {}
         if rank_weight > 0:
             losses['loss_prior_rank'] = rank_weight * self._rank_loss(
                 torch.cat(biases[0], 1),

@@ -11,7 +11,10 @@
   "approaching" can act where they mean something;
 * ``heatmap_prior.py``: :class:`PromptHeatmapPrior` (PHP): a prompt-predicted bias on the
   CenterPoint heatmap logits, linear in the cells' positions and features, attached to a
-  detector by ``heatmap_prior=dict(...)`` of ``TextConditioned3DDetector``.
+  detector by ``heatmap_prior=dict(...)`` of ``TextConditioned3DDetector``;
+* parts of PHP's read-outs: ``quantities.py`` (the lengths and speeds a prompt names),
+  ``motion_discriminant.py`` (a per-word motion discriminant fitted in closed form),
+  ``motion_replay.py`` (past training pairs replayed for the motion term's ranking loss).
 
 Importing this package registers the six modules in mmdet3d's ``MODELS``.
 """

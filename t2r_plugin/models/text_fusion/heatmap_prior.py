@@ -20,7 +20,9 @@ per-cell features, with coefficients read from the prompt::
 * ``ψ`` (learned, a 1x1 conv of the head's input): what the features hold of the object there;
 * ``μ`` (fixed, :func:`~t2r_plugin.models.layers.radar_motion.radar_motion_map`): the radar's
   Doppler and scan-trail velocity around the cell ("approaching", "standing still"; with
-  ``motion_map=dict(extremes=True)`` also the window's largest Doppler either way);
+  ``motion_map=dict(extremes=True)`` also the window's largest Doppler either way; with
+  ``motion_encoder`` also a per-cell MLP's features of them, which can select a band such as
+  "crossing", between standing and radial motion);
 * ``χ(n)``: soft steps at each length or speed ``n`` the prompt names
   (:func:`~.quantities.prompt_quantities`) of the cell's forward distance, range, Doppler and
   trail speeds, with coefficients from the quantity's context ("between 5", "and 15").
@@ -63,6 +65,7 @@ from ..layers.bev_position import BEVPositionEncoder
 from ..layers.radar_motion import NUM_MOTION_CHANNELS, motion_channels, radar_motion_map
 from ..text_encoders import TextFeatures
 from .motion_discriminant import WordMotionDiscriminant
+from .motion_replay import MotionReplay
 from .quantities import prompt_quantities
 
 __all__ = ['COEFFICIENT_LAYERS', 'PromptHeatmapPrior', 'SUPPRESS_MODES', 'hashed_word_ids']
@@ -158,6 +161,27 @@ class PromptHeatmapPrior(BaseModule):
             other objects in 93 / 95 / 75 / 83 % of pairs (approaching / moving away / crossing
             / stationary), the gradient-trained read-out of the 3 x 3 / 7 x 7 form in 72 / 85 /
             70 / 86 % (``benchmarks/motion_ranking.py``). None: off.
+        motion_encoder (dict, optional): With ``motion_map``, ``dict(hidden=32, features=16)``:
+            a per-cell MLP (two 1x1 convolutions, ``hidden`` ReLU units) of the motion
+            channels standardised over the cells with points, whose ``features`` outputs (0
+            where no radar point) the motion term reads beside the channels, with
+            coefficients from the prompt as theirs. "Crossing" lies between "stationary" and
+            "approaching" / "moving away" on every Doppler channel (some radial velocity,
+            less than a radial mover's), a band that no linear read-out of the channels
+            selects: on the demo's frames a one-hidden-layer network on the 3 x 3 / 7 x 7
+            channels tells a class's crossing objects from its others far better than a
+            logistic regression on them (``benchmarks/motion_ranking.py``, ``mlp ceiling``).
+            Trained by the prior's losses. None: off.
+        motion_replay (dict, optional): With ``motion_map``, ``dict(capacity=4096, batch=64,
+            loss_weight=1.0, pairs_per_prompt=16, max_words=32)``: the detector keeps the
+            last ``capacity`` (referent, distractor) pairs of the training prompts' motion
+            channels at the objects' centre cells (:class:`~t2r_plugin.models.text_fusion.
+            motion_replay.MotionReplay`, with the prompt's words and its prompt vector), and
+            every step adds ``loss_prior_motion_replay``: ``loss_weight`` times the mean of
+            ``softplus(s_d - s_r)`` over ``batch`` of them drawn at random, ``s`` the motion
+            term alone at the cell (its coefficients from the stored prompt, the encoder's
+            features with their running statistics). The motion read-out then learns from
+            ``batch`` pairs a step, not from the handful of a batch's prompts. None: off.
         shared_coefficients (bool): One set of place, motion and quantity coefficients for all
             classes ("on the left" means the same for cars and pedestrians); the content and
             constant terms stay per class.
@@ -288,6 +312,8 @@ class PromptHeatmapPrior(BaseModule):
         motion_map: Optional[dict] = None,
         standardize_motion: bool = False,
         motion_discriminant: Optional[dict] = None,
+        motion_encoder: Optional[dict] = None,
+        motion_replay: Optional[dict] = None,
         shared_coefficients: bool = False,
         loss_weight: float = 1.0,
         base_loss_weight: float = 0.0,
@@ -451,17 +477,42 @@ class PromptHeatmapPrior(BaseModule):
             self.motion_points_key = self.motion_map.pop('points_key', 'points')
             # fail at build time on a bad option, not at the first batch
             radar_motion_map([None], pcr, 1, 1, **self.motion_map)
-            self.num_motion = motion_channels(bool(self.motion_map.get('extremes', False)))
-            self.w_motion = nn.Linear(token_channels, num_coef * self.num_motion)
+            self.motion_extremes = bool(self.motion_map.get('extremes', False))
+            self.num_motion = motion_channels(
+                self.motion_extremes, bool(self.motion_map.get('doppler_profile', False))
+            )
         if standardize_motion and self.motion_map is None:
             raise ValueError('PromptHeatmapPrior: standardize_motion needs motion_map')
+        self.motion_encoder = None
+        if motion_encoder is not None:
+            if self.motion_map is None:
+                raise ValueError('PromptHeatmapPrior: motion_encoder needs motion_map')
+            options = dict(motion_encoder)
+            hidden = int(options.pop('hidden', 32))
+            features = int(options.pop('features', 16))
+            if options or hidden < 1 or features < 1:
+                raise ValueError(
+                    f'PromptHeatmapPrior: motion_encoder takes positive hidden and features, '
+                    f'got {dict(motion_encoder)}'
+                )
+            self.encoder_norm = nn.BatchNorm1d(self.num_motion, affine=False)
+            self.motion_encoder = nn.Sequential(
+                nn.Conv2d(self.num_motion, hidden, 1),
+                nn.ReLU(inplace=True),
+                nn.Conv2d(hidden, features, 1),
+            )
+        if self.motion_map is not None:
+            # what the motion term reads: the channels, then the encoder's features
+            self.num_motion_read = self.num_motion + (features if motion_encoder else 0)
+            self.w_motion = nn.Linear(token_channels, num_coef * self.num_motion_read)
         # statistics of the fixed motion channels only: no affine part (the coefficients are
         # the prompt's), no gradient flows into the map
         self.motion_norm = (
             nn.BatchNorm1d(self.num_motion, affine=False) if standardize_motion else None
         )
         self.motion_discriminant = None
-        self.last_motion_observation = None  # (motion map, word ids) of a training forward
+        # (motion map, word ids, prompt vectors) of a training forward, for the detector
+        self.last_motion_observation = None
         if motion_discriminant is not None:
             if self.motion_map is None or not word_buckets:
                 raise ValueError(
@@ -475,6 +526,26 @@ class PromptHeatmapPrior(BaseModule):
                 word_buckets, self.num_motion, **options
             )
             self.w_discriminant = nn.Linear(token_channels, num_coef)
+        self.motion_replay = None
+        if motion_replay is not None:
+            if self.motion_map is None:
+                raise ValueError('PromptHeatmapPrior: motion_replay needs motion_map')
+            options = dict(motion_replay)
+            self.replay_batch = int(options.pop('batch', 64))
+            self.replay_loss_weight = float(options.pop('loss_weight', 1.0))
+            if self.replay_batch < 1 or self.replay_loss_weight < 0:
+                raise ValueError(
+                    f'PromptHeatmapPrior: motion_replay needs batch >= 1 and loss_weight >= 0, '
+                    f'got {dict(motion_replay)}'
+                )
+            try:
+                self.motion_replay = MotionReplay(
+                    channels=self.num_motion,
+                    token_channels=token_channels,
+                    **dict(dict(capacity=4096), **options),
+                )
+            except TypeError as err:
+                raise ValueError(f'PromptHeatmapPrior: motion_replay: {err}') from err
         self.quantity_buckets = quantity_buckets
         self.max_quantities = max_quantities
         self.length_softness = float(length_softness)
@@ -484,7 +555,7 @@ class PromptHeatmapPrior(BaseModule):
         # cell's mean magnitude)
         self.num_quantity_features = 2
         if self.motion_map is not None:
-            self.num_quantity_features += 2 + (self.num_motion > NUM_MOTION_CHANNELS)
+            self.num_quantity_features += 2 + self.motion_extremes
         if quantity_buckets:
             self.quantity_context = nn.EmbeddingBag(quantity_buckets, token_channels, mode='sum')
             self.w_quantity = nn.Linear(token_channels, num_coef * self.num_quantity_features)
@@ -492,7 +563,7 @@ class PromptHeatmapPrior(BaseModule):
             # each word's own coefficients of the place (and motion) maps: a word's rows get a
             # gradient only from the prompts that hold it, so "left" learns from every "left"
             # prompt undisturbed by the others (the dense maps below are shared by all words)
-            num_motion = self.num_motion if self.motion_map is not None else 0
+            num_motion = self.num_motion_read if self.motion_map is not None else 0
             num_direct = self.num_position + num_motion
             self.word_coefficients = nn.EmbeddingBag(
                 word_buckets, num_coef * num_direct, mode='sum'
@@ -530,17 +601,17 @@ class PromptHeatmapPrior(BaseModule):
             # distinct random rows: words tell prompts apart from the first step
             nn.init.normal_(self.words.weight, std=0.3)
 
-    def _standardized(self, motion: Tensor) -> Tensor:
+    def _standardized(self, motion: Tensor, norm: nn.BatchNorm1d, running: bool = False) -> Tensor:
         """``motion`` ``(B, M, H, W)`` standardised per channel over the cells with points.
 
-        Cells whose every channel is 0 (no radar point in the means' window nor the
-        extremes') stay 0. In training with fewer than two such cells the running statistics
-        are used (a batch norm of one value has no variance).
+        By ``norm``'s statistics (its running ones with ``running``). Cells whose every
+        channel is 0 (no radar point in the means' window nor the extremes') stay 0. In
+        training with fewer than two such cells the running statistics are used (a batch norm
+        of one value has no variance).
         """
         occupied = (motion != 0).any(1)  # (B, H, W)
         cells = motion.permute(0, 2, 3, 1)[occupied]  # (K, M)
-        norm = self.motion_norm
-        if self.training and cells.shape[0] >= 2:
+        if self.training and not running and cells.shape[0] >= 2:
             cells = norm(cells)
         else:
             cells = F.batch_norm(
@@ -549,6 +620,66 @@ class PromptHeatmapPrior(BaseModule):
         out = motion.new_zeros(motion.shape[0], *motion.shape[2:], motion.shape[1])
         out[occupied] = cells
         return out.permute(0, 3, 1, 2)
+
+    def _motion_read(self, motion: Tensor, running: bool = False) -> Tensor:
+        """What the motion term reads ``(B, num_motion_read, H, W)`` of a motion map.
+
+        Of ``motion`` ``(B, M, H, W)``: the channels (standardised with
+        ``standardize_motion``), then the encoder's features (0 where no radar point);
+        ``running``: with the running statistics.
+        """
+        read = motion
+        if self.motion_norm is not None:
+            read = self._standardized(motion, self.motion_norm, running)
+        if self.motion_encoder is not None:
+            occupied = (motion != 0).any(1, keepdim=True)
+            encoded = self.motion_encoder(self._standardized(motion, self.encoder_norm, running))
+            read = torch.cat([read, encoded * occupied], 1)
+        return read
+
+    def motion_replay_loss(self) -> Optional[Tensor]:
+        """The replay's loss: the motion term alone ranked on ``batch`` stored pairs.
+
+        ``loss_weight`` times the mean of ``softplus(s_d - s_r)``; None before the first pair
+        (``motion_replay``). The motion term of a stored pair is the one :meth:`forward` adds
+        at the object's cell and class channel: coefficients from the stored prompt vector and
+        the prompt's words' own rows, over the channels and the encoder's features (read with
+        the running statistics: the replay is no batch of the current maps).
+        """
+        if self.motion_replay is None:
+            raise RuntimeError('PromptHeatmapPrior: motion_replay_loss without motion_replay')
+        pairs = self.motion_replay.sample(self.replay_batch)
+        if not pairs:
+            return None
+        dev = self.w_motion.weight.device
+        pairs = {k: v.to(dev) for k, v in pairs.items()}
+        n, m_read = len(pairs['prompt']), self.num_motion_read
+        coef = self.w_motion(pairs['prompt'].to(self.w_motion.weight.dtype))
+        coef = coef.view(n, self.num_coef, m_read)
+        if self.words is not None:  # the words' own rows, as in forward: sum over the bag
+            rows = F.embedding(pairs['words'], self.word_coefficients.weight)
+            rows = (rows * pairs['word_mask'][..., None]).sum(1).view(n, self.num_coef, -1)
+            coef = coef + rows[:, :, self.num_position :] * math.sqrt(m_read)
+        scores = []
+        for key in ('referent', 'distractor'):
+            vectors = pairs[key].to(coef.dtype)[:, :, None, None]  # (n, M, 1, 1)
+            read = self._motion_read(vectors, running=True)[:, :, 0, 0]  # (n, m_read)
+            label = (
+                pairs[f'{key}_label']
+                if self.num_coef > 1
+                else torch.zeros_like(pairs[f'{key}_label'])
+            )
+            c = coef[torch.arange(n, device=dev), label]  # (n, m_read)
+            scores.append((c * read).sum(1) / math.sqrt(m_read))
+        return self.replay_loss_weight * F.softplus(scores[1] - scores[0]).mean()
+
+    @property
+    def observes_motion(self) -> bool:
+        """Whether the detector hands this module the training objects' motion cells.
+
+        For ``motion_discriminant`` or ``motion_replay``.
+        """
+        return self.motion_discriminant is not None or self.motion_replay is not None
 
     @property
     def reads_heatmap(self) -> bool:
@@ -678,19 +809,23 @@ class PromptHeatmapPrior(BaseModule):
                 )
             motion = radar_motion_map(points, self.point_cloud_range, h, w, **self.motion_map)
             motion = motion.to(device=x.device, dtype=x.dtype)  # (B, M, H, W)
-            coef = self.w_motion(p).view(b, self.num_coef, self.num_motion)
+            m_read = self.num_motion_read
+            coef = self.w_motion(p).view(b, self.num_coef, m_read)
             if direct is not None:
-                coef = coef + direct[:, :, self.num_position :] * math.sqrt(self.num_motion)
-            read = motion if self.motion_norm is None else self._standardized(motion)
-            bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, read) / math.sqrt(self.num_motion)
+                coef = coef + direct[:, :, self.num_position :] * math.sqrt(m_read)
+            read = self._motion_read(motion)
+            bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, read) / math.sqrt(m_read)
             if self.motion_discriminant is not None:
                 if ids is None:
                     raise ValueError('PromptHeatmapPrior: motion_discriminant needs the prompts')
                 score = self.motion_discriminant.score(motion, ids)  # (B, H, W), no gradient
                 scale = self.w_discriminant(p)  # (B, N)
                 bias = bias + scale[:, :, None, None] * score[:, None]
-                if self.training:  # the detector adds the referents' cells to the statistics
-                    self.last_motion_observation = (motion.detach(), ids)
+            if self.training and self.observes_motion:
+                # the detector adds the referents' and distractors' cells to the statistics
+                # and to the replay
+                words = ids if ids is not None else [[] for _ in range(b)]
+                self.last_motion_observation = (motion.detach(), words, p.detach())
         if self.quantity_buckets:
             bias = bias + self._quantity_bias(p, prompts, motion, h, w)
         bias = bias + self.w_bias(p)[:, :, None, None]
@@ -800,7 +935,7 @@ class PromptHeatmapPrior(BaseModule):
             # mean Doppler magnitude and trail speed (channels of radar_motion_map)
             steps.append(torch.sigmoid((m[:, 3] - value) / self.speed_softness))
             steps.append(torch.sigmoid((m[:, 6] - value) / self.speed_softness))
-            if m.shape[1] > NUM_MOTION_CHANNELS:  # the window's largest cell mean magnitude
+            if self.motion_extremes:  # the window's largest cell mean magnitude
                 steps.append(
                     torch.sigmoid((m[:, NUM_MOTION_CHANNELS + 2] - value) / self.speed_softness)
                 )
