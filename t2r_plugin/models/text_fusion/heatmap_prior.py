@@ -166,7 +166,7 @@ class PromptHeatmapPrior(BaseModule):
             channels standardised over the cells with points, whose ``features`` outputs (0
             where no radar point) the motion term reads beside the channels, with
             coefficients from the prompt as theirs. "Crossing" lies between "stationary" and
-            "approaching" / "moving away" on every Doppler channel (some radial velocity,
+            "approaching" / "moving away" on each Doppler magnitude channel (some radial velocity,
             less than a radial mover's), a band that no linear read-out of the channels
             selects: on the demo's frames a one-hidden-layer network on the 3 x 3 / 7 x 7
             channels tells a class's crossing objects from its others far better than a
