@@ -82,28 +82,32 @@ def in_range(points: np.ndarray, pcr: Sequence[float]) -> torch.Tensor:
     return p[LiDARPoints(p, points_dim=p.shape[1]).in_range_3d(list(pcr))]
 
 
-def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
-    """A standardised logistic regression ``y ~ x`` (full-batch L-BFGS); returns its logit."""
+def _fit_standardised(x, y, params, logit, penalised, l2: float, max_iter: int):
+    """Full-batch L-BFGS of ``logit(z; params)`` on the standardised features ``z`` of ``x``
+    against ``y`` (binary cross-entropy, L2 ``l2`` on ``penalised``); returns the fitted logit
+    of one feature row."""
     xt = torch.from_numpy(x).double()
     mean, std = xt.mean(0), xt.std(0).clamp(min=1e-6)
     z = (xt - mean) / std
-    w = torch.zeros(z.shape[1] + 1, dtype=torch.float64, requires_grad=True)
     target = torch.from_numpy(y.astype(np.float64))
-    opt = torch.optim.LBFGS([w], max_iter=500, line_search_fn='strong_wolfe')
+    opt = torch.optim.LBFGS(params, max_iter=max_iter, line_search_fn='strong_wolfe')
 
     def closure():
         opt.zero_grad()
-        logits = z @ w[:-1] + w[-1]
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, target)
-        loss = loss + l2 * (w[:-1] ** 2).sum()
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(logit(z), target)
+        loss = loss + l2 * sum((q**2).sum() for q in penalised)
         loss.backward()
         return loss
 
     opt.step(closure)
-    weights = w.detach()
-    return lambda f: float(
-        ((torch.from_numpy(f).double() - mean) / std) @ weights[:-1] + weights[-1]
-    )
+    return lambda f: float(logit((torch.from_numpy(f).double() - mean) / std).detach())
+
+
+def fit_logistic(x: np.ndarray, y: np.ndarray, l2: float = 1e-3):
+    """A standardised logistic regression ``y ~ x`` (full-batch L-BFGS); returns its logit."""
+    w = torch.zeros(x.shape[1], dtype=torch.float64, requires_grad=True)
+    b = torch.zeros((), dtype=torch.float64, requires_grad=True)
+    return _fit_standardised(x, y, [w, b], lambda z: z @ w + b, [w], l2, max_iter=500)
 
 
 def fit_mlp(x: np.ndarray, y: np.ndarray, hidden: int = 32, l2: float = 1e-3, seed: int = 0):
@@ -111,31 +115,19 @@ def fit_mlp(x: np.ndarray, y: np.ndarray, hidden: int = 32, l2: float = 1e-3, se
     L-BFGS, L2 ``l2`` on its weights); returns its logit. What a non-linear read-out of the
     same channels can rank."""
     gen = torch.Generator().manual_seed(seed)
-    xt = torch.from_numpy(x).double()
-    mean, std = xt.mean(0), xt.std(0).clamp(min=1e-6)
-    z = (xt - mean) / std
-    w1 = torch.randn(z.shape[1], hidden, generator=gen, dtype=torch.float64) / z.shape[1] ** 0.5
-    params = [
-        w1.requires_grad_(),
-        torch.zeros(hidden, dtype=torch.float64, requires_grad=True),
-        torch.zeros(hidden, dtype=torch.float64, requires_grad=True),
-        torch.zeros(1, dtype=torch.float64, requires_grad=True),
-    ]
-    target = torch.from_numpy(y.astype(np.float64))
-    opt = torch.optim.LBFGS(params, max_iter=1000, line_search_fn='strong_wolfe')
-
-    def logit(f):
-        return torch.relu(f @ params[0] + params[1]) @ params[2] + params[3]
-
-    def closure():
-        opt.zero_grad()
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(logit(z), target)
-        loss = loss + l2 * ((params[0] ** 2).sum() + (params[2] ** 2).sum())
-        loss.backward()
-        return loss
-
-    opt.step(closure)
-    return lambda f: float(logit((torch.from_numpy(f).double() - mean) / std).detach())
+    m = x.shape[1]
+    w1 = (torch.randn(m, hidden, generator=gen, dtype=torch.float64) / m**0.5).requires_grad_()
+    b1, w2 = (torch.zeros(hidden, dtype=torch.float64, requires_grad=True) for _ in range(2))
+    b2 = torch.zeros(1, dtype=torch.float64, requires_grad=True)
+    return _fit_standardised(
+        x,
+        y,
+        [w1, b1, w2, b2],
+        lambda z: torch.relu(z @ w1 + b1) @ w2 + b2,
+        [w1, w2],
+        l2,
+        max_iter=1000,
+    )
 
 
 def stack_cells(cells: List[torch.Tensor], channels: int) -> torch.Tensor:

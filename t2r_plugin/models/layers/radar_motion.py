@@ -143,9 +143,9 @@ def radar_motion_map(
     device = next((p.device for p in points if p is not None), torch.device('cpu'))
     sums: List[Tensor] = []
     # per cell: n, Σv, Σ|v|, Σt, Σt², Σx, Σy, Σtx, Σty (t in s, x and y in m; float32 keeps the
-    # covariances to ~1e-6 m·s at 50 m), then for the profile Σv², Σθ, Σθ², Σθv (θ the azimuth,
-    # rad, within ±π/2 in front: float32 keeps Σ(θ - θ̄)² to ~1e-6 rad² for 100 returns)
-    num_sums = 13
+    # covariances to ~1e-6 m·s at 50 m), then with the profile Σv², Σθ, Σθ², Σθv (θ the
+    # azimuth, rad, within ±π/2 in front: float32 keeps Σ(θ - θ̄)² to ~1e-6 rad² for 100 returns)
+    num_sums = 13 if doppler_profile else 9
     for i, pts in enumerate(points):
         canvas = torch.zeros(num_sums, height * width, device=device)
         if pts is not None and pts.shape[0]:
@@ -165,27 +165,14 @@ def radar_motion_map(
             t = pts[:, time_column] if time_column is not None else torch.zeros_like(pts[:, 0])
             t = torch.nan_to_num(t) * scan_period
             x, y, v = pts[:, 0], pts[:, 1], pts[:, velocity_column]
-            theta = torch.atan2(y, x)
-            values = torch.stack(
-                [
-                    torch.ones_like(v),
-                    v,
-                    v.abs(),
-                    t,
-                    t * t,
-                    x,
-                    y,
-                    t * x,
-                    t * y,
-                    v * v,
-                    theta,
-                    theta * theta,
-                    theta * v,
-                ]
-            )
+            values = [torch.ones_like(v), v, v.abs(), t, t * t, x, y, t * x, t * y]
+            if doppler_profile:
+                theta = torch.atan2(y, x)
+                values += [v * v, theta, theta * theta, theta * v]
+            values = torch.stack(values)
             canvas.index_add_(1, row * width + col, values)
         sums.append(canvas.view(num_sums, height, width))
-    s = torch.stack(sums)  # (B, 13, H, W)
+    s = torch.stack(sums)  # (B, num_sums, H, W)
     profile = (
         _doppler_profile(s, profile_kernel, profile_ridge) / velocity_scale
         if doppler_profile

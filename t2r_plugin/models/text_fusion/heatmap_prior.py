@@ -539,11 +539,7 @@ class PromptHeatmapPrior(BaseModule):
                     f'got {dict(motion_replay)}'
                 )
             try:
-                self.motion_replay = MotionReplay(
-                    channels=self.num_motion,
-                    token_channels=token_channels,
-                    **dict(dict(capacity=4096), **options),
-                )
+                self.motion_replay = MotionReplay(self.num_motion, token_channels, **options)
             except TypeError as err:
                 raise ValueError(f'PromptHeatmapPrior: motion_replay: {err}') from err
         self.quantity_buckets = quantity_buckets
@@ -621,6 +617,18 @@ class PromptHeatmapPrior(BaseModule):
         out[occupied] = cells
         return out.permute(0, 3, 1, 2)
 
+    def _motion_coefficients(self, p: Tensor, direct: Optional[Tensor]) -> Tensor:
+        """The motion term's coefficients ``(B, num_coef, num_motion_read)``.
+
+        From the prompt vectors ``p`` ``(B, T)`` plus, with ``word_buckets``, the motion part
+        of the words' own rows ``direct`` ``(B, num_coef, P + num_motion_read)`` (not divided
+        by the square root of the number of features, as the place rows).
+        """
+        coef = self.w_motion(p).view(len(p), self.num_coef, self.num_motion_read)
+        if direct is not None:
+            coef = coef + direct[:, :, self.num_position :] * math.sqrt(self.num_motion_read)
+        return coef
+
     def _motion_read(self, motion: Tensor, running: bool = False) -> Tensor:
         """What the motion term reads ``(B, num_motion_read, H, W)`` of a motion map.
 
@@ -651,26 +659,23 @@ class PromptHeatmapPrior(BaseModule):
         pairs = self.motion_replay.sample(self.replay_batch)
         if not pairs:
             return None
-        dev = self.w_motion.weight.device
+        dev, dtype = self.w_motion.weight.device, self.w_motion.weight.dtype
         pairs = {k: v.to(dev) for k, v in pairs.items()}
-        n, m_read = len(pairs['prompt']), self.num_motion_read
-        coef = self.w_motion(pairs['prompt'].to(self.w_motion.weight.dtype))
-        coef = coef.view(n, self.num_coef, m_read)
-        if self.words is not None:  # the words' own rows, as in forward: sum over the bag
-            rows = F.embedding(pairs['words'], self.word_coefficients.weight)
-            rows = (rows * pairs['word_mask'][..., None]).sum(1).view(n, self.num_coef, -1)
-            coef = coef + rows[:, :, self.num_position :] * math.sqrt(m_read)
+        n = len(pairs['prompt'])
+        direct = None
+        if self.words is not None:  # the words' own rows, a bag per pair (padding weighs 0)
+            direct = self.word_coefficients(
+                pairs['words'], per_sample_weights=pairs['word_mask'].to(dtype)
+            ).view(n, self.num_coef, -1)
+        coef = self._motion_coefficients(pairs['prompt'].to(dtype), direct)
         scores = []
         for key in ('referent', 'distractor'):
-            vectors = pairs[key].to(coef.dtype)[:, :, None, None]  # (n, M, 1, 1)
+            vectors = pairs[key].to(dtype)[:, :, None, None]  # (n, M, 1, 1)
             read = self._motion_read(vectors, running=True)[:, :, 0, 0]  # (n, m_read)
-            label = (
-                pairs[f'{key}_label']
-                if self.num_coef > 1
-                else torch.zeros_like(pairs[f'{key}_label'])
-            )
+            # the class channel's coefficients (one set when they are shared)
+            label = pairs[f'{key}_label'] if self.num_coef > 1 else 0
             c = coef[torch.arange(n, device=dev), label]  # (n, m_read)
-            scores.append((c * read).sum(1) / math.sqrt(m_read))
+            scores.append((c * read).sum(1) / math.sqrt(self.num_motion_read))
         return self.replay_loss_weight * F.softplus(scores[1] - scores[0]).mean()
 
     @property
@@ -810,9 +815,7 @@ class PromptHeatmapPrior(BaseModule):
             motion = radar_motion_map(points, self.point_cloud_range, h, w, **self.motion_map)
             motion = motion.to(device=x.device, dtype=x.dtype)  # (B, M, H, W)
             m_read = self.num_motion_read
-            coef = self.w_motion(p).view(b, self.num_coef, m_read)
-            if direct is not None:
-                coef = coef + direct[:, :, self.num_position :] * math.sqrt(m_read)
+            coef = self._motion_coefficients(p, direct)
             read = self._motion_read(motion)
             bias = bias + torch.einsum('bnm,bmhw->bnhw', coef, read) / math.sqrt(m_read)
             if self.motion_discriminant is not None:

@@ -20,14 +20,25 @@ from torch import Tensor, nn
 
 __all__ = ['MotionReplay']
 
+#: What a stored pair holds (buffers of the same names, one row per pair).
+FIELDS = (
+    'words',
+    'word_mask',
+    'prompt',
+    'referent',
+    'distractor',
+    'referent_label',
+    'distractor_label',
+)
+
 
 class MotionReplay(nn.Module):
     """A ring buffer of ``(prompt, referent cell, distractor cell)`` motion pairs.
 
     Args:
-        capacity (int): Pairs kept (the oldest are overwritten).
         channels (int): Motion channels ``M`` per cell.
         token_channels (int): Width ``T`` of the prior's prompt vector.
+        capacity (int): Pairs kept (the oldest are overwritten).
         max_words (int): Hashed words kept per prompt (the first ones).
         pairs_per_prompt (int): At most this many pairs of one prompt are added per step (a
             random subset): a prompt with many distractors does not flood the buffer.
@@ -39,9 +50,9 @@ class MotionReplay(nn.Module):
 
     def __init__(
         self,
-        capacity: int,
         channels: int,
         token_channels: int,
+        capacity: int = 4096,
         max_words: int = 32,
         pairs_per_prompt: int = 16,
         same_class: bool = True,
@@ -138,15 +149,4 @@ class MotionReplay(nn.Module):
         if not len(self):
             return {}
         index = torch.randint(len(self), (batch,), device=self.words.device)
-        return {
-            name: getattr(self, name)[index]
-            for name in (
-                'words',
-                'word_mask',
-                'prompt',
-                'referent',
-                'distractor',
-                'referent_label',
-                'distractor_label',
-            )
-        }
+        return {name: getattr(self, name)[index] for name in FIELDS}
