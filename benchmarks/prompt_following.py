@@ -208,6 +208,14 @@ VARIANTS = {
         )
         for every in (False, True)
     },
+    # ... the replay (frame distractors) with the pairwise rank loss of the prior's output
+    # beside it, which lifted side and depth on the 3 x 3 / 7 x 7 form
+    'ggf-php-motion3-ext7-rank-enc-replay': dict(
+        config='php',
+        prior=_ext7(
+            motion_encoder=MOTION_ENCODER, motion_replay=MOTION_REPLAY, rank_loss_weight=1.0
+        ),
+    ),
     'ggf-php-motion3-ext7-prof': dict(config='php', prior=_ext7(DOPPLER_PROFILE)),
     'ggf-php-motion3-ext7-prof-enc': dict(
         config='php', prior=_ext7(DOPPLER_PROFILE, motion_encoder=MOTION_ENCODER)

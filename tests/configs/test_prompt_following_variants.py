@@ -74,16 +74,17 @@ def test_discriminant_variants_build_a_prior_whose_coefficient_starts_at_their_s
 
 
 @pytest.mark.parametrize(
-    'variant, channels, encoded',
+    'variant, channels, encoded, rank',
     [
-        ('ggf-php-motion3-ext7-enc', 11, 16),
-        ('ggf-php-motion3-ext7-prof', 13, 0),
-        ('ggf-php-motion3-ext7-prof-enc', 13, 16),
-        ('ggf-php-motion3-ext7-enc-replay', 11, 16),
+        ('ggf-php-motion3-ext7-enc', 11, 16, 0.0),
+        ('ggf-php-motion3-ext7-prof', 13, 0, 0.0),
+        ('ggf-php-motion3-ext7-prof-enc', 13, 16, 0.0),
+        ('ggf-php-motion3-ext7-enc-replay', 11, 16, 0.0),
+        ('ggf-php-motion3-ext7-rank-enc-replay', 11, 16, 1.0),
     ],
 )
 def test_encoder_profile_and_replay_variants_build_the_prior_they_name(
-    bench, variant, channels, encoded
+    bench, variant, channels, encoded, rank
 ):
     from mmdet3d.registry import MODELS
 
@@ -103,10 +104,12 @@ def test_encoder_profile_and_replay_variants_build_the_prior_they_name(
     )
     assert prior.num_motion == channels and prior.num_motion_read == channels + encoded
     assert (prior.motion_encoder is not None) == bool(encoded)
+    assert prior.rank_loss_weight == rank
     replays = 'replay' in variant
     assert (prior.motion_replay is not None) == replays
     if replays:
         assert (prior.motion_replay.capacity, prior.replay_batch) == (4096, 64)
+    if variant == 'ggf-php-motion3-ext7-enc-replay':
         # -all: the same prior, every object the prompt leaves out a distractor (the
         # every-object infos are built from a set: the first test above)
         every = bench.VARIANTS[f'{variant}-all']
