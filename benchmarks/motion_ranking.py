@@ -44,7 +44,7 @@ import copy
 import sys
 import time
 from pathlib import Path
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
@@ -176,7 +176,7 @@ def top1_accuracy(
     return {m: (right[m] / total[m] if total[m] else float('nan'), total[m]) for m in MOTIONS}
 
 
-def main() -> None:
+def main(argv: Optional[List[str]] = None) -> None:
     from mmengine.config import Config, DictAction
 
     from t2r_plugin.apis import Talk2RadarInferencer
@@ -210,7 +210,7 @@ def main() -> None:
         "over the prior's (e.g. doppler_profile=True profile_kernel=7)",
     )
     parser.add_argument('--out', type=Path, default=None, help='results folder')
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if any(k < 1 or k % 2 == 0 for k in args.ceiling_kernels):
         parser.error(f'--ceiling-kernels: odd window sizes >= 1, got {args.ceiling_kernels}')
     try:  # the options' names and values, before anything loads

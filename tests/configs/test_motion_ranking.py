@@ -2,13 +2,10 @@
 the command line's check of the wider ceiling's windows."""
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from tests import REPO
 from tests.configs._benchmarks import load_benchmark
 
 
@@ -66,17 +63,15 @@ def test_the_linear_ceiling_separates_a_separable_channel(bench):
         (['--ceiling-motion-map', 'windows=3'], "unexpected keyword argument 'windows'"),
     ],
 )
-def test_bad_ceiling_options_are_refused_before_anything_loads(tmp_path, options, message):
-    done = subprocess.run(
-        [sys.executable, str(REPO / 'benchmarks' / 'motion_ranking.py'), str(tmp_path)]
-        + [str(tmp_path)]
-        + options,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 2
-    assert message in done.stderr
+def test_bad_ceiling_options_are_refused_before_anything_loads(
+    bench, tmp_path, capsys, options, message
+):
+    # the run folder is empty: had the options not been checked first, the run's missing
+    # config would be the error
+    with pytest.raises(SystemExit) as exit_:
+        bench.main([str(tmp_path), str(tmp_path), *options])
+    assert exit_.value.code == 2
+    assert message in capsys.readouterr().err
 
 
 def test_the_mlp_ceiling_selects_a_band_that_no_linear_read_out_can(bench):
