@@ -216,6 +216,17 @@ VARIANTS = {
             motion_encoder=MOTION_ENCODER, motion_replay=MOTION_REPLAY, rank_loss_weight=1.0
         ),
     ),
+    # ... the replay ranking the place term beside the motion term
+    **{
+        f'ggf-php-motion3-ext7-enc-replay-place{"-all" if every else ""}': dict(
+            config='php',
+            prior=_ext7(
+                motion_encoder=MOTION_ENCODER, motion_replay={**MOTION_REPLAY, 'place': True}
+            ),
+            **(dict(all_distractors=True) if every else {}),
+        )
+        for every in (False, True)
+    },
     'ggf-php-motion3-ext7-prof': dict(config='php', prior=_ext7(DOPPLER_PROFILE)),
     'ggf-php-motion3-ext7-prof-enc': dict(
         config='php', prior=_ext7(DOPPLER_PROFILE, motion_encoder=MOTION_ENCODER)

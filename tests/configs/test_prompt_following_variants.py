@@ -81,6 +81,7 @@ def test_discriminant_variants_build_a_prior_whose_coefficient_starts_at_their_s
         ('ggf-php-motion3-ext7-prof-enc', 13, 16, 0.0),
         ('ggf-php-motion3-ext7-enc-replay', 11, 16, 0.0),
         ('ggf-php-motion3-ext7-rank-enc-replay', 11, 16, 1.0),
+        ('ggf-php-motion3-ext7-enc-replay-place', 11, 16, 0.0),
     ],
 )
 def test_encoder_profile_and_replay_variants_build_the_prior_they_name(
@@ -109,7 +110,8 @@ def test_encoder_profile_and_replay_variants_build_the_prior_they_name(
     assert (prior.motion_replay is not None) == replays
     if replays:
         assert (prior.motion_replay.capacity, prior.replay_batch) == (4096, 64)
-    if variant == 'ggf-php-motion3-ext7-enc-replay':
+        assert prior.replay_place == ('place' in variant)
+    if replays and 'rank' not in variant:  # the replays measured with and without -all
         # -all: the same prior, every object the prompt leaves out a distractor (the
         # every-object infos are built from a set: the first test above)
         every = bench.VARIANTS[f'{variant}-all']

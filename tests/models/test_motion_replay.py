@@ -71,10 +71,12 @@ def test_by_default_a_referent_is_paired_with_the_distractors_of_its_class_only(
     assert _add(replay, 1, 1) == 0  # classes 0 against 1: no pair
 
 
-def test_the_replay_loss_ranks_the_motion_term_the_forward_adds():
-    """A stored pair's scores are the motion term the forward adds at the two objects' cells
-    for the same prompt: the loss is softplus of their difference, and it trains the motion
-    coefficients, the words' own rows and the encoder."""
+@pytest.mark.parametrize('place', [False, True])
+def test_the_replay_loss_ranks_the_motion_term_the_forward_adds(place):
+    """A stored pair's scores are the motion term (with ``place``, plus the place term) the
+    forward adds at the two objects' cells for the same prompt: the loss is softplus of their
+    difference, and it trains the motion coefficients, the words' own rows and the encoder
+    (and the place coefficients)."""
     torch.manual_seed(0)
     kw = dict(
         n=1,
@@ -82,12 +84,15 @@ def test_the_replay_loss_ranks_the_motion_term_the_forward_adds():
         word_buckets=64,
         motion_map=dict(kernel=3, extremes=True, extremes_kernel=7),
         motion_encoder=dict(hidden=8, features=4),
-        motion_replay=dict(capacity=16, batch=8, loss_weight=2.0),
+        motion_replay=dict(capacity=16, batch=8, loss_weight=2.0, place=place),
     )
     prior = build(**kw)
     nn.init.normal_(prior.w_motion.weight, std=0.3)
     nn.init.normal_(prior.word_coefficients.weight, std=0.3)
-    prior.word_coefficients.weight.data.view(64, 1, -1)[:, :, : prior.num_position] = 0
+    if place:  # the bias is the place and motion terms: both must be in the replay's scores
+        nn.init.normal_(prior.w_place.weight, std=0.3)
+    else:  # the bias is the motion term alone
+        prior.word_coefficients.weight.data.view(64, 1, -1)[:, :, : prior.num_position] = 0
     cloud, cells = _motion_objects([0.0, 1.0, 4.0])
     text = random_text_features(1)
     prompt = ['the cars crossing the road']
@@ -100,11 +105,15 @@ def test_the_replay_loss_ranks_the_motion_term_the_forward_adds():
     with torch.no_grad():
         bias = prior(x, text, prompt, [cloud])[0, 0]
     (r_row, r_col), (d_row, d_col) = cells[1], cells[2]
+    maps = motion[0]
+    if place:  # a cell's motion channels, then its position encoding
+        maps = torch.cat([maps, prior.position_encoding(16, 16, maps.device)])
+    assert prior.motion_replay.referent.shape[1] == len(maps)
     prior.motion_replay.add(
         words,
         p,
-        [motion[0][:, r_row, r_col][None]],
-        [motion[0][:, d_row, d_col][None]],
+        [maps[:, r_row, r_col][None]],
+        [maps[:, d_row, d_col][None]],
         [torch.zeros(1, dtype=torch.long)],
         [torch.zeros(1, dtype=torch.long)],
     )
@@ -115,6 +124,7 @@ def test_the_replay_loss_ranks_the_motion_term_the_forward_adds():
     loss.backward()
     for module in (prior.w_motion, prior.word_coefficients, prior.motion_encoder[0]):
         assert module.weight.grad.abs().sum() > 0
+    assert (prior.w_place.weight.grad is not None) == place
     assert math.isfinite(loss.item())
     with pytest.raises(ValueError, match='motion_replay needs motion_map'):
         build(motion_replay=dict())
@@ -155,3 +165,22 @@ def test_the_detector_fills_the_replay_and_adds_its_loss():
     assert prior.w_motion.weight.grad.abs().sum() > 0
     model.loss(data['inputs'], data['data_samples'])
     assert len(prior.motion_replay) == 2
+    # with place: the stored cells hold the position encoding after the motion channels,
+    # the encoding at the objects' own cells (the referent car and the distractor car)
+    cfg.model.heatmap_prior.motion_replay = dict(capacity=64, batch=16, place=True)
+    torch.manual_seed(0)
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    prior = model.heatmap_prior
+    model.train()
+    model.loss(data['inputs'], data['data_samples'])
+    m, stored = prior.num_motion, prior.motion_replay
+    assert stored.referent.shape[1] == m + prior.num_position and len(stored) == 1
+    head = model._prior_head
+    grid, factor = head.train_cfg['grid_size'], head.train_cfg['out_size_factor']
+    h, w = grid[1] // factor, grid[0] // factor  # the head's map: rows along y
+    encoding = prior.position_encoding(h, w, stored.referent.device)
+    gts = [referents[referents.labels_3d == 2], distractors[distractors.labels_3d == 2]]
+    for vector, gt in zip((stored.referent[0], stored.distractor[0]), gts, strict=True):
+        row, col, _ = model._object_cells(gt, head.train_cfg, h, w, encoding.device)
+        assert torch.allclose(vector[m:], encoding[:, row[0], col[0]])

@@ -557,26 +557,33 @@ class TextConditionedMixin:
 
         The referents' and the distractors' cells of each sample, to the prior's
         ``motion_discriminant`` statistics (with the sample's prompt's word ids) and to its
-        ``motion_replay`` (with the word ids, the prompt vector and the objects' classes).
+        ``motion_replay`` (with the word ids, the prompt vector and the objects' classes; with
+        its ``place``, each cell's position encoding after its motion channels).
         """
         observation, self._prior_motion_observation = self._prior_motion_observation, None
         if observation is None:
             raise RuntimeError(f'{type(self).__name__}: the heatmap prior ran no motion map')
         motion, word_ids, prompts = observation
-        _, _, height, width = motion.shape
+        batch, channels, height, width = motion.shape
+        prior = self.heatmap_prior
+        maps = motion
+        if prior.motion_replay is not None and prior.replay_place:
+            place = prior.position_encoding(height, width, motion.device).to(motion.dtype)
+            maps = torch.cat([motion, place.expand(batch, -1, -1, -1)], 1)
         train_cfg = self._prior_head.train_cfg
         cells, labels = [], []
         for group in (referents, distractors):
             per_sample, per_label = [], []
             for k, gt in enumerate(group):
                 row, col, label = self._object_cells(gt, train_cfg, height, width, motion.device)
-                per_sample.append(motion[k][:, row, col].T)
+                per_sample.append(maps[k][:, row, col].T)
                 per_label.append(label)
             cells.append(per_sample)
             labels.append(per_label)
-        prior = self.heatmap_prior
-        if prior.motion_discriminant is not None:
-            prior.motion_discriminant.observe(word_ids, *cells)
+        if prior.motion_discriminant is not None:  # the motion channels only
+            prior.motion_discriminant.observe(
+                word_ids, *([c[:, :channels] for c in group] for group in cells)
+            )
         if prior.motion_replay is not None:
             prior.motion_replay.add(word_ids, prompts, *cells, *labels)
 

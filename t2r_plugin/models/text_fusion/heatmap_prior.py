@@ -181,7 +181,12 @@ class PromptHeatmapPrior(BaseModule):
             ``softplus(s_d - s_r)`` over ``batch`` of them drawn at random, ``s`` the motion
             term alone at the cell (its coefficients from the stored prompt, the encoder's
             features with their running statistics). The motion read-out then learns from
-            ``batch`` pairs a step, not from the handful of a batch's prompts. None: off.
+            ``batch`` pairs a step, not from the handful of a batch's prompts. With
+            ``place=True`` the pairs also keep the position encoding ``φ`` at the two cells and
+            ``s`` is the place term plus the motion term (both of fixed inputs): a pair of a
+            side or depth prompt is then ranked by its place term, and its words' motion
+            coefficients are not asked to rank it (with the motion term alone no coefficients
+            can, and its loss stays near log 2 for such pairs). None: off.
         shared_coefficients (bool): One set of place, motion and quantity coefficients for all
             classes ("on the left" means the same for cars and pedestrians); the content and
             constant terms stay per class.
@@ -527,19 +532,26 @@ class PromptHeatmapPrior(BaseModule):
             )
             self.w_discriminant = nn.Linear(token_channels, num_coef)
         self.motion_replay = None
+        self.replay_place = False
         if motion_replay is not None:
             if self.motion_map is None:
                 raise ValueError('PromptHeatmapPrior: motion_replay needs motion_map')
             options = dict(motion_replay)
             self.replay_batch = int(options.pop('batch', 64))
             self.replay_loss_weight = float(options.pop('loss_weight', 1.0))
+            self.replay_place = bool(options.pop('place', False))
             if self.replay_batch < 1 or self.replay_loss_weight < 0:
                 raise ValueError(
                     f'PromptHeatmapPrior: motion_replay needs batch >= 1 and loss_weight >= 0, '
                     f'got {dict(motion_replay)}'
                 )
             try:
-                self.motion_replay = MotionReplay(self.num_motion, token_channels, **options)
+                # with place: each stored cell is its motion channels, then its φ
+                self.motion_replay = MotionReplay(
+                    self.num_motion + (self.num_position if self.replay_place else 0),
+                    token_channels,
+                    **options,
+                )
             except TypeError as err:
                 raise ValueError(f'PromptHeatmapPrior: motion_replay: {err}') from err
         self.quantity_buckets = quantity_buckets
@@ -617,6 +629,18 @@ class PromptHeatmapPrior(BaseModule):
         out[occupied] = cells
         return out.permute(0, 3, 1, 2)
 
+    def _place_coefficients(self, p: Tensor, direct: Optional[Tensor]) -> Tensor:
+        """The place term's coefficients ``(B, num_coef, K)``.
+
+        From the prompt vectors ``p`` ``(B, T)`` plus, with ``word_buckets``, the place part of
+        the words' own rows ``direct`` ``(B, num_coef, K + num_motion_read)`` (not divided by
+        the square root of ``K``, as the term itself is).
+        """
+        place = self.w_place(p).view(len(p), self.num_coef, self.num_position)
+        if direct is not None:
+            place = place + direct[:, :, : self.num_position] * math.sqrt(self.num_position)
+        return place
+
     def _motion_coefficients(self, p: Tensor, direct: Optional[Tensor]) -> Tensor:
         """The motion term's coefficients ``(B, num_coef, num_motion_read)``.
 
@@ -646,13 +670,15 @@ class PromptHeatmapPrior(BaseModule):
         return read
 
     def motion_replay_loss(self) -> Optional[Tensor]:
-        """The replay's loss: the motion term alone ranked on ``batch`` stored pairs.
+        """The replay's loss: the motion term (and the place term) ranked on stored pairs.
 
-        ``loss_weight`` times the mean of ``softplus(s_d - s_r)``; None before the first pair
-        (``motion_replay``). The motion term of a stored pair is the one :meth:`forward` adds
-        at the object's cell and class channel: coefficients from the stored prompt vector and
-        the prompt's words' own rows, over the channels and the encoder's features (read with
-        the running statistics: the replay is no batch of the current maps).
+        ``loss_weight`` times the mean of ``softplus(s_d - s_r)`` over ``batch`` pairs; None
+        before the first pair (``motion_replay``). The motion term of a stored pair is the one
+        :meth:`forward` adds at the object's cell and class channel: coefficients from the
+        stored prompt vector and the prompt's words' own rows, over the channels and the
+        encoder's features (read with the running statistics: the replay is no batch of the
+        current maps); with ``place`` the place term likewise, over the stored cell's position
+        encoding.
         """
         if self.motion_replay is None:
             raise RuntimeError('PromptHeatmapPrior: motion_replay_loss without motion_replay')
@@ -667,15 +693,22 @@ class PromptHeatmapPrior(BaseModule):
             direct = self.word_coefficients(
                 pairs['words'], per_sample_weights=pairs['word_mask'].to(dtype)
             ).view(n, self.num_coef, -1)
-        coef = self._motion_coefficients(pairs['prompt'].to(dtype), direct)
+        prompt = pairs['prompt'].to(dtype)
+        coef = self._motion_coefficients(prompt, direct)
+        place = self._place_coefficients(prompt, direct) if self.replay_place else None
+        rows, m = torch.arange(n, device=dev), self.num_motion
         scores = []
         for key in ('referent', 'distractor'):
-            vectors = pairs[key].to(dtype)[:, :, None, None]  # (n, M, 1, 1)
-            read = self._motion_read(vectors, running=True)[:, :, 0, 0]  # (n, m_read)
+            cell = pairs[key].to(dtype)  # (n, M [+ K])
+            read = self._motion_read(cell[:, :m, None, None], running=True)[:, :, 0, 0]
             # the class channel's coefficients (one set when they are shared)
             label = pairs[f'{key}_label'] if self.num_coef > 1 else 0
-            c = coef[torch.arange(n, device=dev), label]  # (n, m_read)
-            scores.append((c * read).sum(1) / math.sqrt(self.num_motion_read))
+            score = (coef[rows, label] * read).sum(1) / math.sqrt(self.num_motion_read)
+            if place is not None:
+                score = score + (place[rows, label] * cell[:, m:]).sum(1) / math.sqrt(
+                    self.num_position
+                )
+            scores.append(score)
         return self.replay_loss_weight * F.softplus(scores[1] - scores[0]).mean()
 
     @property
@@ -792,12 +825,10 @@ class PromptHeatmapPrior(BaseModule):
         # The place and content terms over the square root of the number of maps they sum
         # (K, P): a sum of K maps that each move by the learning rate per Adam step would move
         # the bias by several logits a step.
-        place = self.w_place(p).view(b, self.num_coef, self.num_position)
         direct = None
         if self.words is not None:  # each word's own coefficients, not divided by sqrt(K)
-            direct = self.word_coefficients(*bags)
-            direct = direct.view(b, self.num_coef, -1)
-            place = place + direct[:, :, : self.num_position] * math.sqrt(self.num_position)
+            direct = self.word_coefficients(*bags).view(b, self.num_coef, -1)
+        place = self._place_coefficients(p, direct)
         bias = torch.einsum('bnk,khw->bnhw', place, pos) / math.sqrt(self.num_position)
         content = self.w_content(p).view(b, self.num_classes, self.content_channels)
         feats = self.content(x)
