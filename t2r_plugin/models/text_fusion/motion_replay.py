@@ -36,7 +36,8 @@ class MotionReplay(nn.Module):
     """A ring buffer of ``(prompt, referent cell, distractor cell)`` motion pairs.
 
     Args:
-        channels (int): Motion channels ``M`` per cell.
+        channels (int): Values ``M`` per stored cell (its motion channels; with the prior's
+            ``motion_replay=dict(place=True)`` its position encoding after them).
         token_channels (int): Width ``T`` of the prior's prompt vector.
         capacity (int): Pairs kept (the oldest are overwritten).
         max_words (int): Hashed words kept per prompt (the first ones).
