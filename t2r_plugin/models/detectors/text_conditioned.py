@@ -564,28 +564,28 @@ class TextConditionedMixin:
         if observation is None:
             raise RuntimeError(f'{type(self).__name__}: the heatmap prior ran no motion map')
         motion, word_ids, prompts = observation
-        batch, channels, height, width = motion.shape
+        _, _, height, width = motion.shape
         prior = self.heatmap_prior
-        maps = motion
+        place = None  # the position encoding, read at the objects' cells only
         if prior.motion_replay is not None and prior.replay_place:
             place = prior.position_encoding(height, width, motion.device).to(motion.dtype)
-            maps = torch.cat([motion, place.expand(batch, -1, -1, -1)], 1)
         train_cfg = self._prior_head.train_cfg
-        cells, labels = [], []
+        cells, placed, labels = [], [], []
         for group in (referents, distractors):
-            per_sample, per_label = [], []
+            per_sample, per_placed, per_label = [], [], []
             for k, gt in enumerate(group):
                 row, col, label = self._object_cells(gt, train_cfg, height, width, motion.device)
-                per_sample.append(maps[k][:, row, col].T)
+                at = motion[k][:, row, col].T  # (n, M)
+                per_sample.append(at)
+                per_placed.append(at if place is None else torch.cat([at, place[:, row, col].T], 1))
                 per_label.append(label)
             cells.append(per_sample)
+            placed.append(per_placed)
             labels.append(per_label)
-        if prior.motion_discriminant is not None:  # the motion channels only
-            prior.motion_discriminant.observe(
-                word_ids, *([c[:, :channels] for c in group] for group in cells)
-            )
+        if prior.motion_discriminant is not None:
+            prior.motion_discriminant.observe(word_ids, *cells)
         if prior.motion_replay is not None:
-            prior.motion_replay.add(word_ids, prompts, *cells, *labels)
+            prior.motion_replay.add(word_ids, prompts, *placed, *labels)
 
     def _prior_losses(
         self, batch_data_samples: List[Det3DDataSample], distractors: Optional[list] = None
