@@ -116,9 +116,11 @@ SPARSE_TABLES_5X = {
     f'heatmap_prior.{name}': 5.0
     for name in ('words', 'word_coefficients', 'quantity_context', 'quantity_coefficients')
 }
-#: variant -> its shipped demo config (``config``: ggf, pgf or php) and what changes: the text
-#: fusion stage, ``FrameGroupedSampler`` batches (``grouped``), the referent loss on frame
-#: distractors (``referents``: True on, False off, absent as the config has it) and
+#: variant -> its shipped demo config (``config``: ggf, pgf, php or php-replay) and what
+#: changes: the text fusion stage, ``FrameGroupedSampler`` batches (``grouped``), the referent
+#: loss on frame distractors (``referents``: True on, False off, absent as the config has it),
+#: every object of the frame a distractor (``all_distractors``: the VoD info file
+#: ``write_distractor_infos`` writes into the set) and
 #: PromptHeatmapPrior options (``prior``); ``checkpoint_of``: not trained, the named variant's
 #: checkpoint (trained in the same run or an earlier one in ``--work-dir``) evaluated as is
 VARIANTS = {
@@ -127,6 +129,8 @@ VARIANTS = {
     'pgf': dict(config='pgf'),
     'pgf-grouped': dict(config='pgf', grouped=True),
     'ggf-php': dict(config='php'),
+    # the shipped replay form: the same config as ggf-php-motion3-ext7-enc-replay-place-all
+    'ggf-php-replay': dict(config='php-replay'),
     # the shipped form less one of its two changes of this round
     'ggf-php-no-base-loss': dict(config='php', prior=dict(base_loss_weight=0.0)),
     'ggf-php-motion3': dict(config='php', prior=dict(motion_map=dict(kernel=3, extremes=False))),
@@ -227,6 +231,16 @@ VARIANTS = {
         )
         for every in (False, True)
     },
+    # ... with place, every object a distractor, and the rank loss beside it
+    'ggf-php-motion3-ext7-rank-enc-replay-place-all': dict(
+        config='php',
+        prior=_ext7(
+            motion_encoder=MOTION_ENCODER,
+            motion_replay={**MOTION_REPLAY, 'place': True},
+            rank_loss_weight=1.0,
+        ),
+        all_distractors=True,
+    ),
     'ggf-php-motion3-ext7-prof': dict(config='php', prior=_ext7(DOPPLER_PROFILE)),
     'ggf-php-motion3-ext7-prof-enc': dict(
         config='php', prior=_ext7(DOPPLER_PROFILE, motion_encoder=MOTION_ENCODER)
@@ -334,7 +348,13 @@ METRIC_PREFIX = 'Talk2Radar/'
 
 def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: int, val_samples):
     """The demo config of a variant, trained for ``iters`` iterations."""
-    from t2r_plugin.config_files import DEMO_CONFIG, PGF_DEMO_CONFIG, PHP_DEMO_CONFIG
+    from t2r_plugin.config_files import (
+        DEMO_CONFIG,
+        PGF_DEMO_CONFIG,
+        PHP_DEMO_CONFIG,
+        PHP_REPLAY_DEMO_CONFIG,
+    )
+    from t2r_plugin.datasets.synthetic.object_infos import OBJECT_INFOS
     from t2r_plugin.demo import demo_config
 
     spec = VARIANTS[name]
@@ -346,7 +366,12 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         with_text=stage != 'text-blind',
         seed=seed,
         val_samples=val_samples,
-        config={'ggf': DEMO_CONFIG, 'pgf': PGF_DEMO_CONFIG, 'php': PHP_DEMO_CONFIG}[spec['config']],
+        config={
+            'ggf': DEMO_CONFIG,
+            'pgf': PGF_DEMO_CONFIG,
+            'php': PHP_DEMO_CONFIG,
+            'php-replay': PHP_REPLAY_DEMO_CONFIG,
+        }[spec['config']],
     )
     if isinstance(stage, dict):
         cfg.model.fusion.stage = dict(stage)
@@ -364,43 +389,22 @@ def variant_config(name: str, data_root: str, work_dir: str, iters: int, seed: i
         cfg.train_dataloader.dataset.frame_distractors = spec['referents']
         cfg.model.referent_loss = dict(loss_weight=1.0) if spec['referents'] else None
     if spec.get('all_distractors'):  # every object of the frame the prompt leaves out
-        cfg.train_dataloader.dataset.frame_distractors = every_object_infos(data_root, seed)
+        cfg.train_dataloader.dataset.frame_distractors = OBJECT_INFOS
+    if isinstance(cfg.train_dataloader.dataset.get('frame_distractors'), str):
+        object_infos(cfg, data_root, seed)
     cfg.default_hooks.visualization = dict(type='Det3DVisualizationHook', draw=False)
     return cfg
 
 
-def every_object_infos(data_root: str, seed: int) -> str:
-    """VoD training infos holding every object of the synthetic set's frames.
+def object_infos(cfg, data_root: str, seed: int) -> str:
+    """The VoD info file of every object of the synthetic set's training frames that ``cfg``
+    names as ``frame_distractors``, written once (``write_distractor_infos``)."""
+    from t2r_plugin.demo import write_distractor_infos
 
-    The set's own ``label_2`` holds a frame's first prompt's referents only; the generator
-    without prompts (``t2r synth --no-prompts``, the same scenes for the same seed and frame
-    count) writes every object, converted by ``t2r create-data --no-prompts``. Written once,
-    beside ``data_root``; returns the absolute path for ``Talk2RadarDataset(frame_distractors=)``.
-    """
-    from t2r_plugin.datasets.synthetic import generate_dataset
-    from t2r_plugin.datasets.vod_converter import create_info_files, info_file_name
-    from t2r_plugin.io.outputs import replace_dir
-    from t2r_plugin.io.vod_release import read_split
-
-    root = osp.abspath(data_root).rstrip('/') + '-every-object'
-    infos = osp.join(root, SENSOR, info_file_name('train', with_prompts=False))
-    if osp.isfile(infos):
-        return infos
-    frames = sum(
-        len(read_split(osp.join(data_root, SENSOR, 'ImageSets', f'{split}.txt')))
-        for split in ('train', 'val', 'test')
-    )
-    with replace_dir(root) as tmp:
-        generate_dataset(tmp, num_frames=frames, seed=seed, sensor=SENSOR, prompts=False)
-        create_info_files(
-            tmp,
-            SENSOR,
-            osp.join(tmp, SENSOR),
-            splits=('train',),
-            with_prompts=False,
-            log=lambda msg: None,
-        )
-    return infos
+    path = osp.join(data_root, cfg.train_dataloader.dataset.frame_distractors)
+    if osp.isfile(path):
+        return osp.abspath(path)
+    return write_distractor_infos(cfg, data_root, seed)
 
 
 def validate(cfg, checkpoint: str) -> Dict[str, float]:

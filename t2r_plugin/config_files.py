@@ -26,6 +26,13 @@ PHP_DEMO_CONFIG = (
     'demo/t-radarnet_pillar032_second_dfpn_ggf-php_minilm_1xb4-cosine-400iter_talk2radar-radar5.py'
 )
 
+#: ... with the motion term through a per-cell network, the replay ranking place and motion and
+#: every object of the frame a distractor: ``t2r demo --fusion ggf-php-replay``.
+PHP_REPLAY_DEMO_CONFIG = (
+    'demo/t-radarnet_pillar032_second_dfpn_ggf-php-replay_minilm_1xb4-cosine-400iter_'
+    'talk2radar-radar5.py'
+)
+
 
 def config_file(rel: str) -> Path:
     """A shipped config by its path inside ``configs/``, e.g. `DEMO_CONFIG`.

@@ -28,14 +28,25 @@ import mmengine
 import numpy as np
 from mmengine.config import Config, ConfigDict
 
-from t2r_plugin.config_files import DEMO_CONFIG, PGF_DEMO_CONFIG, PHP_DEMO_CONFIG, config_file
+from t2r_plugin.config_files import (
+    DEMO_CONFIG,
+    PGF_DEMO_CONFIG,
+    PHP_DEMO_CONFIG,
+    PHP_REPLAY_DEMO_CONFIG,
+    config_file,
+)
 
 SENSOR = 'radar_5frames'
 #: (frames, iterations, validation samples) of the two sizes; the default fits 15 minutes on
 #: 2 CPU cores, ``--quick`` about one minute.
 SIZES = {'default': (600, 400, None), 'quick': (20, 6, 12)}
 #: The config of each ``t2r demo --fusion`` choice.
-FUSION_CONFIGS = {'ggf': DEMO_CONFIG, 'pgf': PGF_DEMO_CONFIG, 'ggf-php': PHP_DEMO_CONFIG}
+FUSION_CONFIGS = {
+    'ggf': DEMO_CONFIG,
+    'pgf': PGF_DEMO_CONFIG,
+    'ggf-php': PHP_DEMO_CONFIG,
+    'ggf-php-replay': PHP_REPLAY_DEMO_CONFIG,
+}
 KEY_FIGURES = ('EAA/mAP_3d_R11', 'DCA/mAP_3d_R11', 'EAA/mAOS_R11', 'DCA/mAOS_R11')
 
 
@@ -125,6 +136,35 @@ def demo_config(
     return cfg
 
 
+def write_distractor_infos(cfg: Config, data_root: str, seed: int) -> Optional[str]:
+    """Write the VoD info file a config's training set takes its distractors from.
+
+    A config whose ``train_dataloader.dataset.frame_distractors`` is a path (every object of
+    each frame; ``configs/demo/*_ggf-php-replay_*``) needs the VoD labels of the same frames;
+    for a synthetic set they are rebuilt from its seed
+    (:func:`~t2r_plugin.datasets.synthetic.object_infos.write_object_infos`).
+
+    Returns:
+        The file written, or None when the config names none.
+
+    Raises:
+        ValueError: The config names another file than the one written (relative to
+            ``data_root``).
+    """
+    from t2r_plugin.datasets.synthetic.object_infos import write_object_infos
+
+    path = cfg.train_dataloader.dataset.get('frame_distractors')
+    if not isinstance(path, str):
+        return None
+    named = osp.abspath(osp.join(data_root, path))
+    if named != osp.join(osp.abspath(data_root), SENSOR, 'vod_infos_train.pkl'):
+        raise ValueError(
+            f"{cfg.filename}: frame_distractors={path!r} is not the file the synthetic set's "
+            f'every-object infos are written to ({SENSOR}/vod_infos_train.pkl)'
+        )
+    return write_object_infos(data_root, seed, SENSOR)
+
+
 def train_and_evaluate(cfg: Config) -> Dict[str, float]:
     """Train with mmengine's Runner, save the last checkpoint, evaluate on the val split.
 
@@ -200,18 +240,23 @@ def render_side_pair(
     data_root: str,
     seed: int,
     out_dir: str,
-    score_thr: float = 0.3,
+    score_thr: float = 0.1,
     prompt_sampling: str = 'random',
+    max_frames: int = 20,
 ) -> Optional[dict]:
     """One frame asked for the same class "on the left" and "on the right": two pictures.
 
-    The frame is the first validation frame with objects of one class on both sides; the
-    prompts are the grammar's wording; per prompt, the score-weighted share of the answers
-    that lie on the left is returned beside the pictures.
+    The frame is the first validation frame with objects of one class on both sides on which
+    the model answers both prompts (a box of any score under each); the frames with such a
+    pair where it does not are listed as skipped (at most ``max_frames`` frames with a pair
+    are tried; when none is answered, the first pair is drawn as it is). The prompts are the
+    grammar's wording; the pictures draw the answers from ``score_thr`` (the demo's models
+    score 0.1-0.4 at 400 iterations); per prompt, the score-weighted share of all its answers
+    that lie on the left is returned beside the pictures (None: no answer).
 
     Returns:
-        ``dict(frame, prompts, pictures, left_share)``, or None when no validation frame has
-        such a pair.
+        ``dict(frame, prompts, pictures, left_share, skipped_frames)``, or None when no
+        validation frame has such a pair.
     """
     from t2r_plugin.apis import Talk2RadarInferencer
     from t2r_plugin.datasets.synthetic import synthesize_frame
@@ -224,6 +269,8 @@ def render_side_pair(
     with open(osp.join(data_root, SENSOR, 'ImageSets', 'val.txt')) as f:
         frame_ids = [line.strip() for line in f if line.strip()]
     rng = np.random.default_rng(seed)
+    inferencer = None
+    tried = []  # (frame id, frame, objects, pair, points, results) of the frames with a pair
     for fid in frame_ids:
         frame = synthesize_frame(
             int(fid), seed=seed, sensor=SENSOR, prompt_sampling=prompt_sampling
@@ -237,44 +284,54 @@ def render_side_pair(
         if len(side) < 2:
             continue
         pair = [p for p in side if p.category == side[0].category][:2]
-        inferencer = Talk2RadarInferencer(cfg, checkpoint)
+        inferencer = inferencer or Talk2RadarInferencer(cfg, checkpoint)
         points_file = osp.join(data_root, SENSOR, 'training', 'velodyne', f'{fid}.bin')
         points = inferencer.load_points(points_file)
         results = inferencer(points, [p.text for p in pair])
-        os.makedirs(out_dir, exist_ok=True)
-        names = inferencer.class_names
-        pictures, left_share = [], {}
-        for p, res in zip(pair, results):
-            gt = np.array(
-                [
-                    [*frame.objects[i].center, *frame.objects[i].size, frame.objects[i].heading]
-                    for i in p.referents
-                ]
-            ).reshape(-1, 7)
-            out = osp.join(out_dir, f'side_{fid}_{p.value}.png')
-            render_scene(
-                points,
-                p.text,
-                gt_boxes=gt,
-                gt_labels=[names.index(p.category)] * len(gt),
-                pred_boxes=np.asarray(res['bboxes_3d']).reshape(-1, 7),
-                pred_scores=res['scores_3d'],
-                pred_labels=res['labels_3d'],
-                class_names=names,
-                score_thr=score_thr,
-                out_file=out,
-            )
-            pictures.append(out)
-            scores = np.asarray(res['scores_3d'], dtype=np.float64)
-            centers = np.asarray(res['bboxes_3d'], dtype=np.float64).reshape(-1, 7)[:, :2]
-            on_left = answer_satisfies('side', 'left', centers, res['labels_3d'], objects, names)
-            left_share[p.value] = (
-                float((scores * on_left).sum() / scores.sum()) if scores.sum() > 0 else None
-            )
-        return dict(
-            frame=fid, prompts=[p.text for p in pair], pictures=pictures, left_share=left_share
+        tried.append((fid, frame, objects, pair, points, results))
+        if all(len(res['scores_3d']) for res in results) or len(tried) == max_frames:
+            break
+    if not tried:
+        return None
+    answered = [t for t in tried if all(len(res['scores_3d']) for res in t[-1])]
+    fid, frame, objects, pair, points, results = (answered or tried)[0]
+    os.makedirs(out_dir, exist_ok=True)
+    names = inferencer.class_names
+    pictures, left_share = [], {}
+    for p, res in zip(pair, results):
+        gt = np.array(
+            [
+                [*frame.objects[i].center, *frame.objects[i].size, frame.objects[i].heading]
+                for i in p.referents
+            ]
+        ).reshape(-1, 7)
+        out = osp.join(out_dir, f'side_{fid}_{p.value}.png')
+        render_scene(
+            points,
+            p.text,
+            gt_boxes=gt,
+            gt_labels=[names.index(p.category)] * len(gt),
+            pred_boxes=np.asarray(res['bboxes_3d']).reshape(-1, 7),
+            pred_scores=res['scores_3d'],
+            pred_labels=res['labels_3d'],
+            class_names=names,
+            score_thr=score_thr,
+            out_file=out,
         )
-    return None
+        pictures.append(out)
+        scores = np.asarray(res['scores_3d'], dtype=np.float64)
+        centers = np.asarray(res['bboxes_3d'], dtype=np.float64).reshape(-1, 7)[:, :2]
+        on_left = answer_satisfies('side', 'left', centers, res['labels_3d'], objects, names)
+        left_share[p.value] = (
+            float((scores * on_left).sum() / scores.sum()) if scores.sum() > 0 else None
+        )
+    return dict(
+        frame=fid,
+        prompts=[p.text for p in pair],
+        pictures=pictures,
+        left_share=left_share,
+        skipped_frames=[t[0] for t in tried if t[0] != fid],
+    )
 
 
 def run_demo(
@@ -324,6 +381,8 @@ def run_demo(
             val_samples,
             FUSION_CONFIGS[fusion],
         )
+        if with_text and write_distractor_infos(cfg, data_root, seed):
+            print(f'[t2r demo] every object of the training frames: {SENSOR}/vod_infos_train.pkl')
         metrics = train_and_evaluate(cfg)
         checkpoint = osp.join(out, name, f'iter_{iters}.pth')
         print(f'[t2r demo] {name}: counterfactual prompt pairs on the val frames', flush=True)
@@ -430,10 +489,23 @@ def format_summary(summary: dict) -> str:
             f'"{text}": {share:.2f}' if share is not None else f'"{text}": no answer'
             for text, share in zip(pair['prompts'], pair['left_share'].values())
         )
+        skipped = pair.get('skipped_frames') or []
         lines += [
             '',
             f'  left / right pair (frame {pair["frame"]}), share of the answer on the left: '
             f'{shares}',
         ]
+        if all(share is not None for share in pair['left_share'].values()):
+            if skipped:
+                lines.append(
+                    f'  (frames with a pair and no answer to one of its prompts, skipped: '
+                    f'{", ".join(skipped)})'
+                )
+        else:
+            tried = f' (tried also {", ".join(skipped)})' if skipped else ''
+            lines.append(
+                f'  (no frame with a pair is answered under both prompts{tried}: the first is '
+                f'drawn)'
+            )
         lines += [f'  picture      {p}' for p in pair['pictures']]
     return '\n'.join(lines)

@@ -20,10 +20,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--seed', type=int, default=0)
     p.add_argument(
         '--fusion',
-        choices=('ggf', 'pgf', 'ggf-php'),
+        choices=('ggf', 'pgf', 'ggf-php', 'ggf-php-replay'),
         default='ggf',
-        help="T-RadarNet's text conditioning: the paper's GGF, Place-Gated Fusion, or GGF plus "
-        'the Prompt Heatmap Prior on the head (issue 26)',
+        help="T-RadarNet's text conditioning: the paper's GGF, Place-Gated Fusion, GGF plus "
+        'the Prompt Heatmap Prior on the head, or that prior with its motion encoder, the '
+        'replay of place and motion and every object as a distractor (issue 26)',
     )
     p.add_argument(
         '--prompt-sampling',

@@ -2,12 +2,15 @@
 ``all_distractors`` every object of a frame that a prompt leaves out is a distractor (the
 synthetic set's own ``label_2`` holds only the first prompt's referents)."""
 
+import os
+
 import pytest
 from mmdet3d.registry import DATASETS
 from mmengine.registry import init_default_scope
 
 import t2r_plugin  # noqa: F401  (registration)
 from t2r_plugin.datasets.distractors import _object_key
+from t2r_plugin.datasets.synthetic.object_infos import OBJECT_INFOS
 from t2r_plugin.io.safe_load import load_info_file
 from tests import REPO
 from tests.configs._benchmarks import load_benchmark
@@ -26,19 +29,17 @@ def _train_set(bench, variant, root):
     return DATASETS.build(ds_cfg)
 
 
-def test_every_object_infos_hold_every_referent_and_more(bench, tmp_path):
+def test_every_object_variants_train_against_every_object_the_prompt_leaves_out(bench, tmp_path):
     root = str(tmp_path / 'data')
     bench.make_synthetic_set(root, 12, seed=3, prompt_sampling='contrastive')
-    path = bench.every_object_infos(root, 3)
-    assert path == bench.every_object_infos(root, 3)  # written once
+    cfg = bench.variant_config(
+        'ggf-php-motion3-ext7-rank-all', root, str(tmp_path / 'w'), 4, 3, None
+    )
+    path = str(tmp_path / 'data' / OBJECT_INFOS)
+    assert cfg.train_dataloader.dataset.frame_distractors == OBJECT_INFOS
+    mtime = os.stat(path).st_mtime_ns  # variant_config wrote it, object_infos not again
+    assert bench.object_infos(cfg, root, 3) == path and os.stat(path).st_mtime_ns == mtime
     frames = {f['frame_id']: f['instances'] for f in load_info_file(path)['data_list']}
-    samples = load_info_file(f'{root}/{bench.SENSOR}/talk2radar_infos_train.pkl')['data_list']
-    keys = {fid: {_object_key(i) for i in objs} for fid, objs in frames.items()}
-    for s in samples:  # the same scenes: every referent is one of the frame's objects
-        assert {_object_key(i) for i in s['instances']} <= keys[s['frame_id']]
-    assert sum(map(len, frames.values())) > len(
-        {(s['frame_id'], _object_key(i)) for s in samples for i in s['instances']}
-    )  # objects no prompt names
     plain = _train_set(bench, 'ggf-php-motion3-ext7-rank', root)
     every = _train_set(bench, 'ggf-php-motion3-ext7-rank-all', root)
     count = lambda ds: sum(len(ds.get_data_info(i)['distractors']) for i in range(len(ds)))  # noqa: E731
@@ -116,3 +117,15 @@ def test_encoder_profile_and_replay_variants_build_the_prior_they_name(
         # every-object infos are built from a set: the first test above)
         every = bench.VARIANTS[f'{variant}-all']
         assert every == dict(bench.VARIANTS[variant], all_distractors=True)
+
+
+def test_the_shipped_replay_config_is_the_variant_measured_at_both_budgets(bench, tmp_path):
+    root = str(tmp_path / 'data')
+    bench.make_synthetic_set(root, 12, seed=3, prompt_sampling='contrastive')
+    shipped, measured = (
+        bench.variant_config(name, root, str(tmp_path / 'w'), 4, 3, None)
+        for name in ('ggf-php-replay', 'ggf-php-motion3-ext7-enc-replay-place-all')
+    )
+    for key in ('model', 'train_dataloader', 'optim_wrapper', 'param_scheduler', 'train_cfg'):
+        assert shipped[key] == measured[key], key
+    assert shipped.train_dataloader.dataset.frame_distractors == OBJECT_INFOS
