@@ -38,6 +38,22 @@ def test_demo_writes_checkpoints_metrics_and_pictures(demo_out):
     for png in summary['pictures']:
         with open(png, 'rb') as f:
             assert f.read(8) == b'\x89PNG\r\n\x1a\n'
+    pair = summary['side_pair']  # the "on the left" / "on the right" pictures of one frame
+    assert (
+        pair is not None
+        and len(pair['pictures']) == 2
+        and set(pair['left_share'])
+        == {
+            'left',
+            'right',
+        }
+    )
+    assert all(os.path.isfile(p) for p in pair['pictures'])
+    assert pair['frame'] not in pair['skipped_frames']
+    # frames are skipped for an empty answer: the first answered one is drawn, else the first
+    answered = all(share is not None for share in pair['left_share'].values())
+    skipped = pair['skipped_frames']
+    assert all((f < pair['frame']) == answered for f in skipped)
 
 
 def test_inferencer_answers_prompts_with_the_demo_checkpoint(demo_out, tmp_path):
