@@ -117,6 +117,26 @@ def test_every_paper_config_has_an_offline_minilm_variant():
         assert offline.model == paper.model and offline.train_dataloader == paper.train_dataloader
 
 
+def test_the_replay_config_is_the_demos_replay_form_on_the_paper_grid():
+    from t2r_plugin.config_files import PHP_REPLAY_DEMO_CONFIG, config_file
+
+    name = f't-radarnet_pillar016_second_dfpn_ggf-php{{}}_{PAPER}-radar5.py'
+    replay = Config.fromfile(str(PROJECT / 'configs' / name.format('-replay')))
+    php = Config.fromfile(str(PROJECT / 'configs' / name.format('')))
+    demo = Config.fromfile(str(config_file(PHP_REPLAY_DEMO_CONFIG)))
+    prior = replay.model.heatmap_prior
+    for key in ('motion_encoder', 'motion_replay'):
+        assert prior[key] == demo.model.heatmap_prior[key]
+    data = replay.train_dataloader.dataset
+    assert data.frame_distractors == demo.train_dataloader.dataset.frame_distractors
+    # the demo's 3 x 3 / 7 x 7 windows of 0.64 m cells, at the paper's 0.32 m head cells
+    assert (prior.motion_map.kernel, prior.motion_map.extremes_kernel) == (7, 13)
+    del prior['motion_encoder'], prior['motion_replay'], prior.motion_map['extremes_kernel']
+    prior.motion_map.kernel = 13
+    data.frame_distractors = True
+    assert replay.model == php.model and replay.train_dataloader == php.train_dataloader
+
+
 def test_paper_config_without_the_model_fails_in_one_line(tmp_path, monkeypatch):
     monkeypatch.setattr(constants, 'HF_HUB_CACHE', str(tmp_path / 'hub'))
     monkeypatch.setattr(constants, 'HF_HUB_OFFLINE', True)
