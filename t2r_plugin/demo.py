@@ -151,16 +151,15 @@ def write_distractor_infos(cfg: Config, data_root: str, seed: int) -> Optional[s
         ValueError: The config names another file than the one written (relative to
             ``data_root``).
     """
-    from t2r_plugin.datasets.synthetic.object_infos import write_object_infos
+    from t2r_plugin.datasets.synthetic.object_infos import OBJECT_INFOS, write_object_infos
 
     path = cfg.train_dataloader.dataset.get('frame_distractors')
     if not isinstance(path, str):
         return None
-    named = osp.abspath(osp.join(data_root, path))
-    if named != osp.join(osp.abspath(data_root), SENSOR, 'vod_infos_train.pkl'):
+    if osp.abspath(osp.join(data_root, path)) != osp.abspath(osp.join(data_root, OBJECT_INFOS)):
         raise ValueError(
             f"{cfg.filename}: frame_distractors={path!r} is not the file the synthetic set's "
-            f'every-object infos are written to ({SENSOR}/vod_infos_train.pkl)'
+            f'every-object infos are written to ({OBJECT_INFOS})'
         )
     return write_object_infos(data_root, seed, SENSOR)
 
