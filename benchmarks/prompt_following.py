@@ -231,6 +231,11 @@ VARIANTS = {
         )
         for every in (False, True)
     },
+    # ... with place, every object a distractor, the replay's loss at weight 2
+    'ggf-php-motion3-ext7-enc-replay2-place-all': dict(
+        config='php-replay',
+        prior=dict(motion_replay=dict(loss_weight=2.0)),
+    ),
     # ... with place, every object a distractor, and the rank loss beside it
     'ggf-php-motion3-ext7-rank-enc-replay-place-all': dict(
         config='php',

@@ -129,3 +129,10 @@ def test_the_shipped_replay_config_is_the_variant_measured_at_both_budgets(bench
     for key in ('model', 'train_dataloader', 'optim_wrapper', 'param_scheduler', 'train_cfg'):
         assert shipped[key] == measured[key], key
     assert shipped.train_dataloader.dataset.frame_distractors == OBJECT_INFOS
+    # the shipped config with its replay's loss at weight 2
+    heavier = bench.variant_config(
+        'ggf-php-motion3-ext7-enc-replay2-place-all', root, str(tmp_path / 'w'), 4, 3, None
+    )
+    assert heavier.model.heatmap_prior.motion_replay.loss_weight == 2.0
+    heavier.model.heatmap_prior.motion_replay.loss_weight = 1.0
+    assert heavier.model == shipped.model and heavier.train_dataloader == shipped.train_dataloader
