@@ -212,14 +212,18 @@ VARIANTS = {
         )
         for every in (False, True)
     },
-    # ... the replay (frame distractors) with the pairwise rank loss of the prior's output
-    # beside it, which lifted side and depth on the 3 x 3 / 7 x 7 form
-    'ggf-php-motion3-ext7-rank-enc-replay': dict(
-        config='php',
-        prior=_ext7(
-            motion_encoder=MOTION_ENCODER, motion_replay=MOTION_REPLAY, rank_loss_weight=1.0
-        ),
-    ),
+    # ... the replay (frame distractors, or every object: -all) with the pairwise rank loss of
+    # the prior's output beside it, which lifted side and depth on the 3 x 3 / 7 x 7 form
+    **{
+        f'ggf-php-motion3-ext7-rank-enc-replay{"-all" if every else ""}': dict(
+            config='php',
+            prior=_ext7(
+                motion_encoder=MOTION_ENCODER, motion_replay=MOTION_REPLAY, rank_loss_weight=1.0
+            ),
+            **(dict(all_distractors=True) if every else {}),
+        )
+        for every in (False, True)
+    },
     # ... the replay ranking the place term beside the motion term
     **{
         f'ggf-php-motion3-ext7-enc-replay-place{"-all" if every else ""}': dict(

@@ -112,7 +112,7 @@ def test_encoder_profile_and_replay_variants_build_the_prior_they_name(
     if replays:
         assert (prior.motion_replay.capacity, prior.replay_batch) == (4096, 64)
         assert prior.replay_place == ('place' in variant)
-    if replays and 'rank' not in variant:  # the replays measured with and without -all
+    if replays:  # the replays measured with and without -all
         # -all: the same prior, every object the prompt leaves out a distractor (the
         # every-object infos are built from a set: the first test above)
         every = bench.VARIANTS[f'{variant}-all']
