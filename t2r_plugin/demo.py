@@ -269,7 +269,8 @@ def render_side_pair(
         frame_ids = [line.strip() for line in f if line.strip()]
     rng = np.random.default_rng(seed)
     inferencer = None
-    tried = []  # (frame id, frame, objects, pair, points, results) of the frames with a pair
+    tried = []  # the ids of the frames with a pair, in order
+    first = chosen = None  # (frame id, frame, objects, pair, points, results)
     for fid in frame_ids:
         frame = synthesize_frame(
             int(fid), seed=seed, sensor=SENSOR, prompt_sampling=prompt_sampling
@@ -287,13 +288,17 @@ def render_side_pair(
         points_file = osp.join(data_root, SENSOR, 'training', 'velodyne', f'{fid}.bin')
         points = inferencer.load_points(points_file)
         results = inferencer(points, [p.text for p in pair])
-        tried.append((fid, frame, objects, pair, points, results))
-        if all(len(res['scores_3d']) for res in results) or len(tried) == max_frames:
+        tried.append(fid)
+        candidate = (fid, frame, objects, pair, points, results)
+        first = first or candidate
+        if all(len(res['scores_3d']) for res in results):
+            chosen = candidate
             break
-    if not tried:
+        if len(tried) == max_frames:
+            break
+    if first is None:
         return None
-    answered = [t for t in tried if all(len(res['scores_3d']) for res in t[-1])]
-    fid, frame, objects, pair, points, results = (answered or tried)[0]
+    fid, frame, objects, pair, points, results = chosen or first
     os.makedirs(out_dir, exist_ok=True)
     names = inferencer.class_names
     pictures, left_share = [], {}
@@ -329,7 +334,7 @@ def render_side_pair(
         prompts=[p.text for p in pair],
         pictures=pictures,
         left_share=left_share,
-        skipped_frames=[t[0] for t in tried if t[0] != fid],
+        skipped_frames=[f for f in tried if f != fid],
     )
 
 
