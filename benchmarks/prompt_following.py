@@ -525,6 +525,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         WORDINGS,
         evaluate_prompt_following,
         format_answer_counts,
+        format_answer_shares,
         format_contrasts,
         format_pair_contrasts,
     )
@@ -594,6 +595,7 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         for wording in WORDINGS:
             print('\n'.join(format_contrasts({name: res['summary']}, wording)), flush=True)
         print('\n'.join(format_answer_counts({name: res['summary']})), flush=True)
+        print('\n'.join(format_answer_shares({name: res['summary']})), flush=True)
     print('[prompt-following] timing the trained models in turns', flush=True)
     cost = time_variants(trained, data_root, args.reps)
     if tmp is not None:
@@ -609,6 +611,8 @@ def main(argv: Optional[List[str]] = None) -> Dict[str, object]:
         print('\n'.join(format_contrasts(summaries, wording)))
         print()
     print('\n'.join(format_answer_counts(summaries)))
+    print()
+    print('\n'.join(format_answer_shares(summaries)))
     print()
     print('\n'.join(format_pair_contrasts(summaries)))
     print()

@@ -11,6 +11,7 @@ from t2r_plugin.evaluation.functional.prompt_following import (
     answer_satisfies,
     contrast,
     counterfactual_prompts,
+    format_answer_shares,
     referent_ap,
     summarize,
 )
@@ -103,6 +104,9 @@ def test_summarize_scores_text_blind_and_perfect_answers():
                 assert summary[wording][attribute]['on_objects'] == pytest.approx(1.0)
             fig = perfect[wording][attribute]
             assert fig['answers'] == pytest.approx(fig['referents'])
+            assert fig['on_referents'] == pytest.approx(1.0) and fig['unanswered'] == 0.0
+            shares = [blind[wording][attribute][k] for k in ('on_referents', 'on_class_others')]
+            assert sum(shares) + blind[wording][attribute]['on_other_classes'] == pytest.approx(1)
             assert blind[wording][attribute]['answers'] == pytest.approx(3.0)
             # by ordered value pair: the same figures, one per pair, its instances counted
             by_pair = perfect[wording][attribute]['by_pair']
@@ -125,6 +129,36 @@ def test_summarize_scores_text_blind_and_perfect_answers():
         for p in pairs
     ]
     assert summarize(far, {0: objects})['grammar']['side']['on_objects'] == pytest.approx(0.75)
+
+
+def test_answer_shares_split_the_score_by_what_each_box_lies_on():
+    """Score on the referent, on the class's other object, on another class, off the objects;
+    a prompt without a box counts among the unanswered and in no share."""
+    objects = scene()
+    pairs = counterfactual_prompts(objects, np.random.default_rng(0)).prompts
+    left, right = (
+        next(p for p in pairs if p.attribute == 'side' and p.value == v and p.wording == 'grammar')
+        for v in ('left', 'right')
+    )
+    assert left.referents == [0] and right.referents == [1]
+    boxes = np.array([[10.0, 6.0], [30.5, -6.0], [12.0, -7.5], [20.0, 20.0]])  # car 0, car 1, ped
+    answered = PromptAnswer(0, left, boxes, np.array([0.4, 0.3, 0.2, 0.1]), np.array([2, 2, 2, 2]))
+    silent = PromptAnswer(0, right, np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int))
+    fig = summarize([answered, silent], {0: objects})['grammar']['side']
+    assert fig['on_referents'] == pytest.approx(0.4)
+    assert fig['on_class_others'] == pytest.approx(0.3)
+    assert fig['on_other_classes'] == pytest.approx(0.2)
+    assert fig['on_objects'] == pytest.approx(0.9)
+    assert fig['unanswered'] == pytest.approx(0.5)
+    assert fig['answers'] == pytest.approx(2.0)
+    # the same boxes under the right-hand prompt: its referent is the second car
+    swapped = PromptAnswer(0, right, boxes, answered.scores, answered.labels)
+    fig = summarize([answered, swapped], {0: objects})['grammar']['side']
+    assert fig['on_referents'] == pytest.approx(0.35)
+    assert fig['on_class_others'] == pytest.approx(0.35)
+    assert fig['unanswered'] == 0.0
+    lines = format_answer_shares({'m': summarize([answered, silent], {0: objects})})
+    assert 'side (2 prompts)' in lines[2] and '0.40 / 0.30 / 0.20 / 0.10 (0.50)' in lines[2]
 
 
 def test_referent_ap_counts_wrong_class_and_far_answers_as_false_positives():

@@ -356,8 +356,10 @@ def summarize(
 
     Returns:
         ``{wording: {attribute: {'contrast', 'ap', 'pairs', 'prompts', 'answers',
-        'referents', 'on_objects', 'by_pair'}}}`` (NaN where an attribute has no pair;
-        ``answers``, ``referents`` and ``on_objects`` from :func:`_answer_counts`;
+        'referents', 'unanswered', 'on_objects', 'on_referents', 'on_class_others',
+        'on_other_classes', 'by_pair'}}}`` (NaN where an attribute has no pair;
+        ``answers``, ``referents``, ``unanswered``, ``on_objects``, ``on_referents``,
+        ``on_class_others`` and ``on_other_classes`` from :func:`_answer_counts`;
         ``by_pair``: ``{'a / b': {'contrast', 'pairs'}}``, the contrast of the pair instances
         that ask ``a`` against ``b`` only, e.g. ``'crossing / stationary'``).
     """
@@ -532,31 +534,55 @@ def evaluate_prompt_following(
 def _answer_counts(
     chosen: Sequence[PromptAnswer], objects_of: Dict[int, Sequence[ObjectKinematics]]
 ) -> Dict[str, float]:
-    """How many boxes the prompts get and how much of their score lies on objects.
+    """How many boxes the prompts get and where their score lies.
+
+    An answer is the frame object nearest to its box centre when that is within
+    :data:`MATCH_RADIUS`, else off the objects. The shares say what caps a contrast: score off
+    the objects or on another class satisfies no motion or speed whatever the prompt, score on
+    the class's other objects is the prompt not followed, and a prompt without a box counts
+    in no share.
 
     Returns:
-        ``answers``: boxes per prompt; ``referents``: referents per prompt; ``on_objects``:
-        the share of the answers' summed score on boxes within :data:`MATCH_RADIUS` of one of
-        the frame's objects (the rest satisfies no motion or speed, whatever the prompt); NaN
-        where there is no prompt or no score.
+        ``answers``: boxes per prompt; ``referents``: referents per prompt; ``unanswered``:
+        the share of the prompts without a box; ``on_objects``: the share of the answers'
+        summed score on one of the frame's objects, split into ``on_referents`` (one of the
+        prompt's referents), ``on_class_others`` (another object of the asked class) and
+        ``on_other_classes``; NaN where there is no prompt (the shares also where there is no
+        score).
     """
+    shares = ('on_objects', 'on_referents', 'on_class_others', 'on_other_classes')
     if not chosen:
-        return dict(answers=math.nan, referents=math.nan, on_objects=math.nan)
-    total = on = 0.0
+        return dict(answers=math.nan, referents=math.nan, unanswered=math.nan,
+                    **{k: math.nan for k in shares})  # fmt: skip
+    total = 0.0
+    mass = dict.fromkeys(shares[1:], 0.0)
     for a in chosen:
         scores = np.asarray(a.scores, dtype=np.float64)
         objects = objects_of[a.frame]
         if not len(scores):
             continue
         total += float(scores.sum())
-        if objects:
-            centers = np.asarray(a.centers, dtype=np.float64).reshape(-1, 2)
-            on += float(scores[_nearest_objects(centers, objects)[1] <= MATCH_RADIUS].sum())
-    return dict(
+        if not objects:
+            continue
+        centers = np.asarray(a.centers, dtype=np.float64).reshape(-1, 2)
+        nearest, distance = _nearest_objects(centers, objects)
+        for score, j, d in zip(scores, nearest, distance, strict=True):
+            if d > MATCH_RADIUS:
+                continue
+            if j in a.prompt.referents:
+                mass['on_referents'] += float(score)
+            elif objects[j].category == a.prompt.category:
+                mass['on_class_others'] += float(score)
+            else:
+                mass['on_other_classes'] += float(score)
+    out = dict(
         answers=sum(len(a.scores) for a in chosen) / len(chosen),
         referents=sum(len(a.prompt.referents) for a in chosen) / len(chosen),
-        on_objects=on / total if total > 0 else math.nan,
+        unanswered=sum(not len(a.scores) for a in chosen) / len(chosen),
+        on_objects=sum(mass.values()) / total if total > 0 else math.nan,
     )
+    out.update({k: v / total if total > 0 else math.nan for k, v in mass.items()})
+    return out
 
 
 def _table(
@@ -609,6 +635,30 @@ def format_answer_counts(summaries: Dict[str, Dict], wording: str = 'grammar') -
         32,
         lambda fig: f'{fig.get("answers", math.nan):.1f} / {fig.get("on_objects", math.nan):.2f}',
         lambda fig: f'{fig.get("referents", math.nan):.2f} referents',
+    )
+
+
+def format_answer_shares(summaries: Dict[str, Dict], wording: str = 'grammar') -> List[str]:
+    """Table lines: per attribute, where every model's answer score lies.
+
+    The shares on the referents, on the asked class's other objects, on other classes and off
+    the objects, then in brackets the share of prompts without a box.
+    """
+
+    def cell(fig: Dict[str, float]) -> str:
+        on = [fig.get(k, math.nan) for k in ('on_referents', 'on_class_others', 'on_other_classes')]
+        off = 1.0 - fig.get('on_objects', math.nan)
+        return (
+            ' / '.join(f'{v:.2f}' for v in (*on, off)) + f' ({fig.get("unanswered", math.nan):.2f})'
+        )
+
+    return _attribute_table(
+        summaries,
+        wording,
+        'score on referents / class others / other classes / off (no box)',
+        20,
+        cell,
+        lambda fig: f'{fig.get("prompts", 0)} prompts',
     )
 
 
