@@ -656,7 +656,7 @@ def format_answer_shares(summaries: Dict[str, Dict], wording: str = 'grammar') -
         summaries,
         wording,
         'score on referents / class others / other classes / off (no box)',
-        20,
+        24,
         cell,
         lambda fig: f'{fig.get("prompts", 0)} prompts',
     )
