@@ -151,6 +151,9 @@ def test_answer_shares_split_the_score_by_what_each_box_lies_on():
     assert fig['on_objects'] == pytest.approx(0.9)
     assert fig['unanswered'] == pytest.approx(0.5)
     assert fig['answers'] == pytest.approx(2.0)
+    # an attribute without prompts has no shares
+    depth = summarize([answered, silent], {0: objects})['grammar']['depth']
+    assert all(math.isnan(depth[k]) for k in ('on_referents', 'unanswered', 'on_objects'))
     # the same boxes under the right-hand prompt: its referent is the second car
     swapped = PromptAnswer(0, right, boxes, answered.scores, answered.labels)
     fig = summarize([answered, swapped], {0: objects})['grammar']['side']

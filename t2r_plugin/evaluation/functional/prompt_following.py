@@ -552,8 +552,7 @@ def _answer_counts(
     """
     shares = ('on_objects', 'on_referents', 'on_class_others', 'on_other_classes')
     if not chosen:
-        return dict(answers=math.nan, referents=math.nan, unanswered=math.nan,
-                    **{k: math.nan for k in shares})  # fmt: skip
+        return dict.fromkeys(('answers', 'referents', 'unanswered', *shares), math.nan)
     total = 0.0
     mass = dict.fromkeys(shares[1:], 0.0)
     for a in chosen:
