@@ -45,9 +45,10 @@ suppressing forms), ``ggf-php-peaks`` (the prior taken at the head's peak of eac
 ``peak_window=3``), ``ggf-php-motion5`` (the motion map over 5 x 5 cells), ``ggf-php-peaks-at-test``
 (the ``ggf-php-previous`` checkpoint, not trained again, evaluated with ``peak_window=3``),
 ``ggf-php-margin{1,2,4}-at-test`` (that checkpoint evaluated with ``test_best_margin`` 1, 2
-or 4 logits: cells within it of the prompt's best keep the head's score);
-``ggf-referents`` (GGF with the referent loss), ``hdp`` / ``mhca`` (GGF replaced by HDP /
-MHCA), ``text-blind``.
+or 4 logits: cells within it of the prompt's best keep the head's score); ``ggf-php-replay`` (the
+shipped ``configs/demo/*_ggf-php-replay_*``) and ``ggf-php-replay-candidates`` (it relative to
+the best of the head's candidates, ``candidate_score=0.2``, trained so); ``ggf-referents`` (GGF
+with the referent loss), ``hdp`` / ``mhca`` (GGF replaced by HDP / MHCA), ``text-blind``.
 
     python benchmarks/prompt_following.py                               # demo size: 600 frames,
                                                                         # 400 iterations
@@ -240,6 +241,9 @@ VARIANTS = {
         config='php-replay',
         prior=dict(motion_replay=dict(loss_weight=2.0)),
     ),
+    # ... the shipped replay config relative to the best of the head's candidates (cells it
+    # scores at least 0.2), trained so: each prompt's best detection keeps the head's score
+    'ggf-php-replay-candidates': dict(config='php-replay', prior=dict(candidate_score=0.2)),
     # ... with place, every object a distractor, and the rank loss beside it
     'ggf-php-motion3-ext7-rank-enc-replay-place-all': dict(
         config='php',
