@@ -136,3 +136,10 @@ def test_the_shipped_replay_config_is_the_variant_measured_at_both_budgets(bench
     assert heavier.model.heatmap_prior.motion_replay.loss_weight == 2.0
     heavier.model.heatmap_prior.motion_replay.loss_weight = 1.0
     assert heavier.model == shipped.model and heavier.train_dataloader == shipped.train_dataloader
+    # the shipped config relative to the best of the head's candidates
+    candidates = bench.variant_config(
+        'ggf-php-replay-candidates', root, str(tmp_path / 'c'), 4, 3, None
+    )
+    assert candidates.model.heatmap_prior.pop('candidate_score') == 0.2
+    assert candidates.model == shipped.model
+    assert candidates.train_dataloader == shipped.train_dataloader
